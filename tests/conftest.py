@@ -1,0 +1,42 @@
+import os
+
+os.environ.setdefault("WANDB_MODE", "disabled")
+os.environ.setdefault("RL_WARNINGS", "False")
+
+import pytest
+import torch
+from torchrl.data import Bounded
+from torchrl.modules import MLP, Actor, ValueOperator
+
+torch.set_num_threads(1)
+
+
+def random_box(n: int, generator: torch.Generator) -> Bounded:
+    """A random asymmetric box: low in [-2, 0.5), width in [0.2, 2.2)."""
+    low = torch.rand(n, generator=generator) * 2.5 - 2.0
+    high = low + 0.2 + 2.0 * torch.rand(n, generator=generator)
+    return Bounded(low=low, high=high)
+
+
+def make_critic(
+    n_obs: int, n_act: int, cells=(32, 32), activation=torch.nn.Tanh, keys=("observation", "action")
+):
+    return ValueOperator(
+        MLP(in_features=n_obs + n_act, out_features=1, num_cells=list(cells), activation_class=activation),
+        in_keys=list(keys),
+        out_keys=["state_action_value"],
+    )
+
+
+def make_actor(n_obs: int, spec: Bounded, out_key="action", cells=(32,)):
+    return Actor(
+        MLP(in_features=n_obs, out_features=spec.shape[-1], num_cells=list(cells)),
+        spec=spec,
+        in_keys=["observation"],
+        out_keys=[out_key],
+    )
+
+
+@pytest.fixture
+def generator():
+    return torch.Generator().manual_seed(0)

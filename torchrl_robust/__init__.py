@@ -1,0 +1,17 @@
+"""torchrl_robust: action-robust RL (NR-MDP, AR-DDPG, EAR-DDPG) as native TorchRL components."""
+
+from torchrl_robust.envs import ActionMixTransform
+from torchrl_robust.modules import SEARCH_STRATEGIES, VertexAdversaryModule, check_alpha, mix_actions
+from torchrl_robust.objectives import ARDDPGAdversaryLoss, RobustDDPGLoss
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "SEARCH_STRATEGIES",
+    "ARDDPGAdversaryLoss",
+    "ActionMixTransform",
+    "RobustDDPGLoss",
+    "VertexAdversaryModule",
+    "check_alpha",
+    "mix_actions",
+]

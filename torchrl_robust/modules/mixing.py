@@ -1,0 +1,65 @@
+"""The NR-MDP action mix: the one place the formula ``(1-α)·a + α·ā`` lives."""
+
+from __future__ import annotations
+
+import math
+from numbers import Real
+
+import torch
+
+__all__ = ["check_alpha", "mix_actions"]
+
+
+def check_alpha(alpha: float | torch.Tensor, name: str = "alpha") -> float | torch.Tensor:
+    """Validates a mixing coefficient and returns it unchanged.
+
+    Args:
+        alpha: the mixing coefficient, a Python number or a 0-dim tensor.
+        name: the argument name quoted in the error message.
+
+    Raises:
+        ValueError: if ``alpha`` is not a finite number in ``[0, 1]``.
+
+    Examples:
+        >>> check_alpha(0.1)
+        0.1
+        >>> check_alpha(1.5)
+        Traceback (most recent call last):
+            ...
+        ValueError: alpha=1.5 is outside [0, 1]: ...
+    """
+    value = float(alpha) if isinstance(alpha, (Real, torch.Tensor)) else alpha
+    if not isinstance(value, float) or math.isnan(value) or not 0.0 <= value <= 1.0:
+        raise ValueError(
+            f"{name}={alpha!r} is outside [0, 1]: the NR-MDP executes (1-{name})·action + "
+            f"{name}·adversary_action, so pass a number between 0 (no adversary) and 1 "
+            "(the adversary acts alone)."
+        )
+    return alpha
+
+
+def mix_actions(
+    action: torch.Tensor, adversary_action: torch.Tensor, alpha: float | torch.Tensor
+) -> torch.Tensor:
+    """Returns the NR-MDP mixed action ``(1 - alpha) * action + alpha * adversary_action``.
+
+    Every component of the library (the env transform, both losses and the
+    evaluation code) calls this function, so the executed action and the action
+    the critic is trained on can never drift apart.
+
+    Args:
+        action: the protagonist's action.
+        adversary_action: the adversary's action, broadcastable to ``action``.
+        alpha: the mixing coefficient in ``[0, 1]``.
+
+    Returns:
+        The mixed action. Gradients flow to both inputs.
+
+    Examples:
+        >>> import torch
+        >>> mix_actions(torch.tensor([1.0, -1.0]), torch.tensor([-1.0, -1.0]), 0.25)
+        tensor([ 0.5000, -1.0000])
+    """
+    if isinstance(alpha, Real):
+        check_alpha(alpha)
+    return (1 - alpha) * action + alpha * adversary_action

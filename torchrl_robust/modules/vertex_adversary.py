@@ -1,0 +1,305 @@
+"""EAR-DDPG's adversary: the worst vertex of the action box under the critic."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torch import nn
+from torchrl.data import TensorSpec
+
+from torchrl_robust._specs import bounded_action_spec
+from torchrl_robust.modules.mixing import check_alpha, mix_actions
+
+__all__ = ["SEARCH_STRATEGIES", "VertexAdversaryModule"]
+
+SEARCH_STRATEGIES = ("exhaustive", "sign", "auto")
+SearchStrategy = Literal["exhaustive", "sign", "auto"]
+
+# Fallback memory estimate for one (state, vertex) pair when the critic has no
+# nn.Linear layer to read widths from.
+_DEFAULT_BYTES_PER_PAIR = 4096
+
+
+class VertexAdversaryModule(TensorDictModuleBase):
+    """Finds the worst adversarial action at a vertex of the action box (EAR-DDPG).
+
+    For every state ``s`` and protagonist action ``a`` it returns
+
+    ``ā* = argmin_{v ∈ V} Q(s, (1-α)·a + α·v)``, with ``V = {low_1, high_1} × … × {low_N, high_N}``
+
+    where the bounds are read from ``action_spec`` (asymmetric boxes work). The
+    module has no parameters of its own: it holds the critic as a registered
+    submodule, so multi-process collectors ship the critic's weights with it, and
+    running it while a loss has loaded target parameters into that critic
+    searches on the target critic.
+
+    Search strategies:
+
+    - ``"exhaustive"``: all ``2^N`` vertices in batched critic calls (no Python
+      loop over vertices). Calls are chunked so the extra memory stays under
+      ``max_memory_mb``; chunking never changes the chosen vertex. Refused above
+      ``max_vertices`` vertices.
+    - ``"sign"``: the first-order vertex ``v_i = low_i if ∂Q/∂a_i > 0 else high_i``,
+      the gradient taken at the protagonist's action (one forward and one
+      backward pass, any ``N``; an FGSM step in action space).
+    - ``"auto"``: exhaustive up to ``auto_max_vertices`` vertices (default 256,
+      i.e. ``N <= 8``: Hopper, Walker2d, HalfCheetah, Ant), sign beyond (Humanoid).
+
+    The search never builds an autograd graph into the critic's parameters and
+    its output carries no gradient. Ties go to the lowest vertex index, where
+    vertex ``k`` takes ``high_i`` in dimension ``i`` if bit ``i`` of ``k`` is set.
+
+    Args:
+        critic: a ``ValueOperator``-style module reading observation keys and
+            ``action_key``, writing ``value_key``.
+        action_spec: the ``Bounded`` action spec (or a ``Composite`` holding it
+            under ``action_key``, e.g. ``env.full_action_spec``).
+        alpha: the NR-MDP mixing coefficient in ``[0, 1]``.
+        search: ``"exhaustive"``, ``"sign"`` or ``"auto"``.
+
+    Keyword Args:
+        action_key: the protagonist action the module reads; must be one of the
+            critic's ``in_keys``. Defaults to ``"action"``.
+        adversary_action_key: where the adversarial vertex is written.
+            Defaults to ``"adversary_action"``.
+        value_key: the critic's output key. Defaults to ``"state_action_value"``.
+        min_value_key: if set, the critic value at the chosen vertex is written
+            there too (for logging and for TD targets). Defaults to ``None``.
+        max_vertices: exhaustive search refuses more vertices than this
+            (default 4096, i.e. ``N <= 12``).
+        auto_max_vertices: the ``"auto"`` threshold (default 256).
+        max_memory_mb: budget for the intermediate activations of one chunk of
+            exhaustive search (default 256 MiB, estimated from the critic's
+            ``nn.Linear`` widths).
+
+    Examples:
+        >>> import torch
+        >>> from torch import nn
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded
+        >>> from torchrl.modules import MLP, ValueOperator
+        >>> from torchrl_robust import VertexAdversaryModule
+        >>> _ = torch.manual_seed(0)
+        >>> spec = Bounded(low=torch.tensor([-1.0, 0.0, -0.4]), high=torch.tensor([1.0, 2.0, 0.4]))
+        >>> critic = ValueOperator(
+        ...     MLP(in_features=4 + 3, out_features=1, num_cells=[32, 32]),
+        ...     in_keys=["observation", "action"], out_keys=["state_action_value"])
+        >>> adv = VertexAdversaryModule(critic, spec, alpha=0.1, min_value_key="adversary_value")
+        >>> td = TensorDict({"observation": torch.randn(5, 4), "action": spec.rand((5,))}, [5])
+        >>> td = adv(td)
+        >>> td["adversary_action"].shape
+        torch.Size([5, 3])
+        >>> v = td["adversary_action"]
+        >>> bool(((v == spec.space.low) | (v == spec.space.high)).all())
+        True
+        >>> td["adversary_value"].shape
+        torch.Size([5, 1])
+    """
+
+    def __init__(
+        self,
+        critic: TensorDictModuleBase,
+        action_spec: TensorSpec,
+        alpha: float = 0.1,
+        search: SearchStrategy = "exhaustive",
+        *,
+        action_key: NestedKey = "action",
+        adversary_action_key: NestedKey = "adversary_action",
+        value_key: NestedKey = "state_action_value",
+        min_value_key: NestedKey | None = None,
+        max_vertices: int = 4096,
+        auto_max_vertices: int = 256,
+        max_memory_mb: float = 256.0,
+    ) -> None:
+        super().__init__()
+        spec = bounded_action_spec(action_spec, action_key)
+        critic_in_keys = list(getattr(critic, "in_keys", []))
+        if action_key not in critic_in_keys:
+            raise KeyError(
+                f"action_key={action_key!r} is not among the critic's in_keys {critic_in_keys}: "
+                "the vertex search writes the mixed action where the critic reads it; set "
+                "action_key to the critic's action input."
+            )
+        low, high = self._box_from_spec(spec)
+        self.critic = critic
+        self.register_buffer("low", low)
+        self.register_buffer("high", high)
+        self.action_key = action_key
+        self.adversary_action_key = adversary_action_key
+        self.value_key = value_key
+        self.min_value_key = min_value_key
+        self.observation_keys = [k for k in critic_in_keys if k != action_key]
+        self.in_keys = critic_in_keys
+        self.out_keys = [adversary_action_key] + ([min_value_key] if min_value_key else [])
+        if max_vertices < 1 or auto_max_vertices < 1:
+            raise ValueError(
+                f"max_vertices={max_vertices} and auto_max_vertices={auto_max_vertices} must be >= 1."
+            )
+        self.max_vertices = int(max_vertices)
+        self.auto_max_vertices = int(auto_max_vertices)
+        if not max_memory_mb > 0:
+            raise ValueError(f"max_memory_mb={max_memory_mb} must be positive.")
+        self.max_memory_mb = float(max_memory_mb)
+        self._bytes_per_pair = self._estimate_bytes_per_pair(critic)
+        self.alpha = alpha
+        self.search = search
+
+    # ------------------------------------------------------------------ config
+    @staticmethod
+    def _box_from_spec(spec) -> tuple[torch.Tensor, torch.Tensor]:
+        low, high = spec.space.low, spec.space.high
+        n = low.shape[-1] if low.ndim else 1
+        low, high = low.reshape(-1, n), high.reshape(-1, n)
+        # A batched env's spec repeats the box per sub-env: all rows must agree.
+        if not (torch.equal(low, low[:1].expand_as(low)) and torch.equal(high, high[:1].expand_as(high))):
+            raise ValueError(
+                "the action spec's bounds differ across its batch dimensions: pass the unbatched "
+                "leaf spec (e.g. env.full_action_spec_unbatched['action'])."
+            )
+        return low[0].clone(), high[0].clone()
+
+    @staticmethod
+    def _estimate_bytes_per_pair(critic: nn.Module) -> int:
+        linears = [m for m in critic.modules() if isinstance(m, nn.Linear)]
+        if not linears:
+            return _DEFAULT_BYTES_PER_PAIR
+        # input row + pre- and post-activation of each layer, float32
+        width = linears[0].in_features + 2 * sum(m.out_features for m in linears)
+        return 4 * width
+
+    @property
+    def alpha(self) -> float:
+        """The mixing coefficient; settable (e.g. by an α curriculum), validated in [0, 1]."""
+        return self._alpha
+
+    @alpha.setter
+    def alpha(self, value: float) -> None:
+        self._alpha = float(check_alpha(value))
+
+    @property
+    def search(self) -> str:
+        """The search strategy name as configured (``"exhaustive"``, ``"sign"`` or ``"auto"``)."""
+        return self._search
+
+    @search.setter
+    def search(self, value: str) -> None:
+        if value not in SEARCH_STRATEGIES:
+            raise ValueError(f"search={value!r} is not one of {SEARCH_STRATEGIES}.")
+        if value == "exhaustive" and self.num_vertices > self.max_vertices:
+            raise ValueError(
+                f"search='exhaustive' over {self.num_vertices} vertices (N={self.action_dim}) "
+                f"exceeds max_vertices={self.max_vertices}: use search='sign' (first-order "
+                "vertex, any N) or search='auto', or raise max_vertices."
+            )
+        self._search = value
+
+    @property
+    def action_dim(self) -> int:
+        """N, the number of action dimensions."""
+        return self.low.shape[-1]
+
+    @property
+    def num_vertices(self) -> int:
+        """2^N, the number of vertices of the action box."""
+        return 2**self.action_dim
+
+    @property
+    def resolved_search(self) -> str:
+        """The strategy actually run: ``"auto"`` resolved to ``"exhaustive"`` or ``"sign"``."""
+        if self._search == "auto":
+            return "exhaustive" if self.num_vertices <= self.auto_max_vertices else "sign"
+        return self._search
+
+    def vertices(self) -> torch.Tensor:
+        """All ``2^N`` vertices, shape ``(2^N, N)``; vertex ``k`` takes ``high_i`` iff bit ``i`` of ``k`` is set."""
+        n = self.action_dim
+        k = torch.arange(2**n, device=self.low.device)
+        bits = (k.unsqueeze(-1) >> torch.arange(n, device=self.low.device)) & 1
+        return torch.where(bits.bool(), self.high, self.low)
+
+    # ------------------------------------------------------------------ search
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Writes ``adversary_action_key`` (and ``min_value_key``) into ``tensordict``."""
+        missing = [k for k in self.in_keys if k not in tensordict.keys(True, True)]
+        if missing:
+            raise KeyError(
+                f"VertexAdversaryModule needs {missing} in the input tensordict (in_keys="
+                f"{self.in_keys}); run the actor first so that {self.action_key!r} is written."
+            )
+        action = tensordict.get(self.action_key)
+        batch_shape = action.shape[:-1]
+        flat_action = action.detach().reshape(-1, self.action_dim)
+        obs = tensordict.select(*self.observation_keys).detach()
+        obs = obs.reshape(-1) if obs.batch_dims else obs.unsqueeze(0)
+        if obs.batch_size[0] != flat_action.shape[0]:
+            obs = obs.expand(flat_action.shape[0])
+        if self.resolved_search == "exhaustive":
+            adversary, value = self._exhaustive(obs, flat_action)
+        else:
+            adversary, value = self._sign(obs, flat_action)
+        tensordict.set(self.adversary_action_key, adversary.reshape(*batch_shape, self.action_dim))
+        if self.min_value_key is not None:
+            tensordict.set(self.min_value_key, value.reshape(*batch_shape, 1))
+        return tensordict
+
+    def _critic_value(self, obs: TensorDictBase, action: torch.Tensor) -> torch.Tensor:
+        td = obs.clone(False)
+        td.set(self.action_key, action)
+        return self.critic(td).get(self.value_key).squeeze(-1)
+
+    @torch.no_grad()
+    def _exhaustive(self, obs: TensorDictBase, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        vertices = self.vertices().to(action)
+        n_states, n_vertices = action.shape[0], vertices.shape[0]
+        pairs = max(1, int(self.max_memory_mb * 2**20) // self._bytes_per_pair)
+        state_chunk = min(n_states, pairs)
+        vertex_chunk = max(1, min(n_vertices, pairs // state_chunk))
+        best_value = action.new_empty(n_states)
+        best_index = torch.empty(n_states, dtype=torch.long, device=action.device)
+        for s0 in range(0, n_states, state_chunk):
+            s1 = min(s0 + state_chunk, n_states)
+            obs_c = obs[s0:s1].unsqueeze(-1)
+            a_c = action[s0:s1].unsqueeze(-2)
+            chunk_best = None
+            for v0 in range(0, n_vertices, vertex_chunk):
+                v1 = min(v0 + vertex_chunk, n_vertices)
+                mixed = mix_actions(a_c, vertices[v0:v1], self._alpha)
+                q = self._critic_value(obs_c.expand(s1 - s0, v1 - v0), mixed)
+                q_min, idx = q.min(-1)
+                idx = idx + v0
+                if chunk_best is None:
+                    chunk_best = (q_min, idx)
+                else:
+                    # strict '<': an earlier vertex keeps a tie, as one unchunked argmin would
+                    better = q_min < chunk_best[0]
+                    chunk_best = (
+                        torch.where(better, q_min, chunk_best[0]),
+                        torch.where(better, idx, chunk_best[1]),
+                    )
+            best_value[s0:s1], best_index[s0:s1] = chunk_best
+        return vertices[best_index], best_value
+
+    def _sign(self, obs: TensorDictBase, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        # Detached copies of whatever parameters are loaded now (live or target):
+        # the backward pass reaches the action only, never the critic's weights.
+        params = TensorDict.from_module(self.critic).detach()
+        with params.to_module(self.critic), torch.enable_grad():
+            probe = action.clone().requires_grad_(True)
+            q = self._critic_value(obs, probe)
+            (grad,) = torch.autograd.grad(q.sum(), probe)
+        low, high = self.low.to(action), self.high.to(action)
+        adversary = torch.where(grad > 0, low, high)
+        with torch.no_grad():
+            value = self._critic_value(obs, mix_actions(action, adversary, self._alpha))
+        return adversary, value
+
+    def extra_repr(self) -> str:
+        """Shows α, the strategy and the keys in ``repr``."""
+        return (
+            f"alpha={self._alpha}, search={self._search!r} (runs {self.resolved_search!r}), "
+            f"N={self.action_dim}, in_keys={self.in_keys}, out_keys={self.out_keys}"
+        )

@@ -1,0 +1,315 @@
+"""The protagonist-and-critic loss of AR-DDPG and EAR-DDPG, derived from TorchRL's DDPGLoss."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase, TensorDictParams
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, dispatch
+from tensordict.utils import NestedKey, unravel_key
+from torchrl.envs.utils import step_mdp
+from torchrl.objectives import DDPGLoss
+from torchrl.objectives.utils import ValueEstimators, _cache_values, dispatch_value_estimator, distance_loss
+
+from torchrl_robust.modules.mixing import check_alpha, mix_actions
+from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
+
+__all__ = ["RobustDDPGLoss"]
+
+
+class RobustDDPGLoss(DDPGLoss):
+    """DDPG's actor and critic losses in the NR-MDP, against a vertex or a learned adversary.
+
+    With ``ā`` the adversary's action and ``mix(a, ā) = (1-α)·a + α·ā``:
+
+    - actor loss: ``-Q(s, mix(π(s), ā(s)))`` with ``ā`` held fixed. For a
+      :class:`~torchrl_robust.VertexAdversaryModule` the minimising vertex is found
+      without gradients, then the critic is called once, differentiably, at that
+      vertex (Danskin's theorem: that is the gradient of ``min_v Q``). Both
+      policies see the current state ``s`` (the reference AR-DDPG code feeds the
+      next state to the policies: a bug not copied here).
+    - value loss: the critic is trained on the action the env executed (see
+      :meth:`executed_action`), towards
+      ``r + γ·(1 - terminated)·Q'(s', mix(π'(s'), ā'(s')))`` with the target actor and
+      either the target adversary network (AR-DDPG) or the vertex search run on the
+      target critic at the target actor's action (EAR-DDPG). Truncated episodes
+      bootstrap; terminated ones do not.
+
+    With ``alpha=0`` and no adversary the losses equal :class:`~torchrl.objectives.DDPGLoss`'s.
+    ``SoftUpdate(loss, tau=...)`` updates every target network, the adversary's included.
+
+    Args:
+        actor_network: the protagonist policy, writing ``tensor_keys.action``.
+        value_network: the critic, reading observations and ``tensor_keys.action``.
+
+    Keyword Args:
+        adversary: ``None`` (plain DDPG, needs ``alpha=0``), a
+            :class:`~torchrl_robust.VertexAdversaryModule` built on ``value_network``
+            (EAR-DDPG), or an adversary actor writing ``tensor_keys.adversary_action``
+            (AR-DDPG; this loss keeps its parameters detached and only uses its target
+            copy for the TD target: train it with :class:`ARDDPGAdversaryLoss`).
+        alpha: the mixing coefficient in ``[0, 1]``; settable later (α curriculum).
+        delay_adversary: keep a target copy of the adversary network (default ``True``).
+        loss_function, delay_actor, delay_value, separate_losses, reduction:
+            as in :class:`~torchrl.objectives.DDPGLoss`.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded
+        >>> from torchrl.modules import MLP, Actor, TanhModule, ValueOperator
+        >>> from tensordict.nn import TensorDictSequential
+        >>> from torchrl_robust import RobustDDPGLoss, VertexAdversaryModule
+        >>> n_obs, n_act = 4, 2
+        >>> spec = Bounded(-torch.ones(n_act), torch.ones(n_act))
+        >>> actor = Actor(MLP(in_features=n_obs, out_features=n_act, num_cells=[16]), spec=spec)
+        >>> critic = ValueOperator(MLP(in_features=n_obs + n_act, out_features=1, num_cells=[16]),
+        ...     in_keys=["observation", "action"], out_keys=["state_action_value"])
+        >>> loss = RobustDDPGLoss(actor, critic, adversary=VertexAdversaryModule(critic, spec, alpha=0.1),
+        ...     alpha=0.1, delay_actor=True)
+        >>> data = TensorDict({
+        ...     "observation": torch.randn(8, n_obs), "action": spec.rand((8,)),
+        ...     "adversary_action": spec.rand((8,)),
+        ...     ("next", "observation"): torch.randn(8, n_obs), ("next", "reward"): torch.randn(8, 1),
+        ...     ("next", "done"): torch.zeros(8, 1, dtype=torch.bool),
+        ...     ("next", "terminated"): torch.zeros(8, 1, dtype=torch.bool)}, [8])
+        >>> out = loss(data)
+        >>> sorted(k for k in out.keys() if k.startswith("loss_"))
+        ['loss_actor', 'loss_value']
+        >>> out["loss_actor"].backward()
+    """
+
+    @dataclass
+    class _AcceptedKeys(DDPGLoss._AcceptedKeys):
+        """Configurable keys, on top of :class:`~torchrl.objectives.DDPGLoss`'s.
+
+        Attributes:
+            action (NestedKey): the protagonist's action, written by the actor and
+                read by the critic. Defaults to ``"action"``.
+            adversary_action (NestedKey): the adversary's action. Defaults to
+                ``"adversary_action"``.
+            executed_action (NestedKey): the action the env executed, as recorded by
+                :class:`~torchrl_robust.ActionMixTransform`. Defaults to
+                ``("next", "executed_action")``.
+        """
+
+        action: NestedKey = "action"
+        adversary_action: NestedKey = "adversary_action"
+        executed_action: NestedKey = ("next", "executed_action")
+
+    tensor_keys: _AcceptedKeys
+    default_keys = _AcceptedKeys
+    out_keys = [*DDPGLoss.out_keys, "adversary_value"]
+
+    adversary_network: TensorDictModule
+    adversary_network_params: TensorDictParams
+    target_adversary_network_params: TensorDictParams
+
+    def __init__(
+        self,
+        actor_network: TensorDictModule,
+        value_network: TensorDictModule,
+        *,
+        adversary: TensorDictModuleBase | None = None,
+        alpha: float = 0.1,
+        loss_function: str = "l2",
+        delay_actor: bool = False,
+        delay_value: bool = True,
+        delay_adversary: bool = True,
+        separate_losses: bool = False,
+        reduction: str | None = None,
+    ) -> None:
+        super().__init__(
+            actor_network,
+            value_network,
+            loss_function=loss_function,
+            delay_actor=delay_actor,
+            delay_value=delay_value,
+            separate_losses=separate_losses,
+            reduction=reduction,
+        )
+        self.delay_adversary = delay_adversary
+        # Kept out of the registered submodules (as DDPGLoss does with value_network):
+        # the vertex module holds the critic, whose parameters live in value_network_params.
+        self.__dict__["vertex_adversary"] = None
+        if isinstance(adversary, VertexAdversaryModule):
+            if adversary.critic is not value_network:
+                raise ValueError(
+                    "the VertexAdversaryModule must be built on the same critic object as "
+                    "value_network, so that the loss can load target parameters into it: "
+                    "VertexAdversaryModule(value_network, action_spec, ...)."
+                )
+            self.__dict__["vertex_adversary"] = adversary
+        elif adversary is not None:
+            self.convert_to_functional(adversary, "adversary_network", create_target_params=delay_adversary)
+        elif alpha != 0:
+            raise ValueError(
+                f"RobustDDPGLoss(alpha={alpha}) got no adversary: pass adversary= (a "
+                "VertexAdversaryModule or an adversary actor), or alpha=0 for plain DDPG."
+            )
+        self.alpha = alpha
+
+    # ------------------------------------------------------------------ config
+    @property
+    def alpha(self) -> float:
+        """The mixing coefficient, validated in ``[0, 1]``; also set on the vertex adversary."""
+        return self._alpha
+
+    @alpha.setter
+    def alpha(self, value: float) -> None:
+        self._alpha = float(check_alpha(value))
+        if self.vertex_adversary is not None:
+            self.vertex_adversary.alpha = self._alpha
+
+    @property
+    def has_adversary_network(self) -> bool:
+        """Whether the adversary is a learned network (AR-DDPG)."""
+        return "adversary_network_params" in self._modules
+
+    def _set_in_keys(self):
+        super()._set_in_keys()
+        keys = set(self._in_keys) | {unravel_key(self.tensor_keys.action)}
+        if self.has_adversary_network:
+            keys |= set(self.adversary_network.in_keys)
+        self._in_keys = sorted(keys, key=str)
+
+    def make_value_estimator(self, value_type: ValueEstimators = None, **hyperparams):
+        """Builds the value estimator; the next-state value is supplied by :meth:`loss_value`."""
+        value_type, hp = self._prepare_value_estimator_kwargs(value_type, **hyperparams)
+        if value_type is None:
+            return self
+        # As in TD3Loss: the next-state value is computed by hand (robust target)
+        # and read from ("next", state_action_value) by the estimator.
+        dispatch_value_estimator(
+            self,
+            value_type,
+            supported=self.SUPPORTED_VALUE_ESTIMATORS,
+            tensor_keys={
+                "value": self.tensor_keys.state_action_value,
+                "reward": self.tensor_keys.reward,
+                "done": self.tensor_keys.done,
+                "terminated": self.tensor_keys.terminated,
+            },
+            value_network=None,
+            **hp,
+        )
+
+    @property
+    @_cache_values
+    def _cached_detached_adversary_params(self):
+        return self.adversary_network_params.detach()
+
+    # ------------------------------------------------------------------ pieces
+    def adversary_action(self, tensordict: TensorDictBase, *, target: bool = False) -> torch.Tensor:
+        """The adversary's action at the (protagonist) action already in ``tensordict``.
+
+        Never carries gradients. ``target=True`` uses the target adversary network,
+        or runs the vertex search on the target critic.
+        """
+        key = self.tensor_keys.adversary_action
+        with torch.no_grad():
+            if self.vertex_adversary is not None:
+                params = self.target_value_network_params if target else self._cached_detached_value_params
+                with params.to_module(self.value_network, preserve_module_state=False):
+                    return self.vertex_adversary(tensordict.clone(False)).get(key)
+            if self.has_adversary_network:
+                params = (
+                    self.target_adversary_network_params if target else self._cached_detached_adversary_params
+                )
+                with params.to_module(self.adversary_network, preserve_module_state=False):
+                    td = tensordict.select(*self.adversary_network.in_keys, strict=False)
+                    return self.adversary_network(td).get(key)
+        return tensordict.get(self.tensor_keys.action).detach()
+
+    def executed_action(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """The action the critic is trained on: what the env executed.
+
+        Reads ``tensor_keys.executed_action`` (written by ``ActionMixTransform``);
+        without it, recomputes ``mix(action, adversary_action)`` from the stored
+        keys; with neither, ``action`` is used only when ``alpha == 0``.
+        """
+        keys = self.tensor_keys
+        executed = tensordict.get(keys.executed_action, None)
+        if executed is not None:
+            return executed
+        action = tensordict.get(keys.action)
+        adversary = tensordict.get(keys.adversary_action, None)
+        if adversary is not None:
+            return mix_actions(action, adversary, self._alpha)
+        if self._alpha == 0:
+            return action
+        raise KeyError(
+            f"RobustDDPGLoss(alpha={self._alpha}) found neither {keys.executed_action!r} nor "
+            f"{keys.adversary_action!r} in the batch: the critic must train on the executed "
+            "action; collect with ActionMixTransform or set_keys(executed_action=...)."
+        )
+
+    def _mixed_q(self, td: TensorDictBase, adversary: torch.Tensor) -> torch.Tensor:
+        """Q of the critic (whatever params are loaded) at ``mix(td[action], adversary)``."""
+        key = self.tensor_keys.action
+        td.set(key, mix_actions(td.get(key), adversary, self._alpha))
+        return self.value_network(td).get(self.tensor_keys.state_action_value).squeeze(-1)
+
+    # ------------------------------------------------------------------ losses
+    def loss_actor(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        """Returns ``mean -Q(s, mix(π(s), ā(s)))`` with the adversary fixed, and metadata."""
+        weights = self._maybe_get_priority_weight(tensordict)
+        td = tensordict.select(*self.actor_in_keys, *self.value_exclusive_keys, strict=False).detach()
+        with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+            td = self.actor_network(td)
+        if self._alpha > 0:
+            adversary = self.adversary_action(td)
+        else:
+            adversary = td.get(self.tensor_keys.action).detach()
+        with self._cached_detached_value_params.to_module(self.value_network, preserve_module_state=False):
+            q = self._mixed_q(td, adversary)
+        loss_actor = self._reduce_loss(-q, tensordict=tensordict, weights=weights)
+        return loss_actor, {"adversary_value": q.detach().mean()}
+
+    def loss_value(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        """Returns the TD loss of the critic on the executed action, and metadata."""
+        weights = self._maybe_get_priority_weight(tensordict)
+        keys = self.tensor_keys
+        td = tensordict.select(*self.value_network.in_keys, strict=False).detach()
+        td.set(keys.action, self.executed_action(tensordict).detach())
+        with self.value_network_params.to_module(self.value_network, preserve_module_state=False):
+            pred_val = self.value_network(td).get(keys.state_action_value).squeeze(-1)
+
+        data, tensordict = tensordict, tensordict.clone(False)
+        with torch.no_grad():
+            next_td = step_mdp(tensordict, keep_other=False).select(
+                *self.actor_in_keys, *self.value_network.in_keys, strict=False
+            )
+            with self.target_actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+                next_td = self.actor_network(next_td)
+            if self._alpha > 0:
+                next_adversary = self.adversary_action(next_td, target=True)
+            else:
+                next_adversary = next_td.get(keys.action)
+            with self.target_value_network_params.to_module(self.value_network, preserve_module_state=False):
+                next_value = self._mixed_q(next_td, next_adversary)
+        tensordict.set(("next", keys.state_action_value), next_value.unsqueeze(-1))
+        target_value = self.value_estimator.value_estimate(tensordict).squeeze(-1)
+
+        loss_value = distance_loss(pred_val, target_value, loss_function=self.loss_function)
+        td_error = (pred_val - target_value).pow(2).detach()
+        data.set(keys.priority, td_error, inplace=True)
+        with torch.no_grad():
+            metadata = {
+                "td_error": td_error,
+                "pred_value": pred_val.detach(),
+                "target_value": target_value,
+                "target_value_max": target_value.max(),
+                "pred_value_max": pred_val.detach().max(),
+            }
+        loss_value = self._reduce_loss(loss_value, tensordict=tensordict, weights=weights)
+        return loss_value, metadata
+
+    @dispatch
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        """Computes both losses; writes ``td_error`` into ``tensordict`` for prioritised replay."""
+        loss_value, metadata = self.loss_value(tensordict)
+        loss_actor, metadata_actor = self.loss_actor(tensordict)
+        metadata.update(metadata_actor)
+        return TensorDict({"loss_actor": loss_actor, "loss_value": loss_value, **metadata}, batch_size=[])
