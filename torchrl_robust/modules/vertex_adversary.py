@@ -215,7 +215,7 @@ class VertexAdversaryModule(TensorDictModuleBase):
         return self._search
 
     def vertices(self) -> torch.Tensor:
-        """All ``2^N`` vertices, shape ``(2^N, N)``; vertex ``k`` takes ``high_i`` iff bit ``i`` of ``k`` is set."""
+        """All ``2^N`` vertices as ``(2^N, N)``: vertex ``k`` has ``high_i`` iff bit ``i`` of ``k`` is 1."""
         n = self.action_dim
         k = torch.arange(2**n, device=self.low.device)
         bits = (k.unsqueeze(-1) >> torch.arange(n, device=self.low.device)) & 1
