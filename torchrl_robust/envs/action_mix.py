@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.data import Composite
 from torchrl.envs.transforms import Transform
+from torchrl.envs.utils import ExplorationType, exploration_type
 
 from torchrl_robust._specs import bounded_action_spec
 from torchrl_robust.modules.mixing import check_alpha, mix_actions
@@ -40,6 +42,11 @@ class ActionMixTransform(Transform):
         alpha: the NR-MDP mixing coefficient in ``[0, 1]``.
 
     Keyword Args:
+        noise_std: standard deviation of Gaussian exploration noise added to the
+            mixed action (then clipped to the box), as the EAR-DDPG author does.
+            Applied only while the exploration type is ``RANDOM`` (what collectors
+            use); rollouts under ``DETERMINISTIC``/``MEAN`` exploration run noise-free.
+            The recorded executed action includes the noise. Defaults to ``0``.
         action_key: the protagonist's action key, also the base env's action key.
         adversary_action_key: the adversary's action key, added to the action spec.
         executed_action_key: the observation key recording what the base env ran.
@@ -65,6 +72,7 @@ class ActionMixTransform(Transform):
         action_key: NestedKey = "action",
         adversary_action_key: NestedKey = "adversary_action",
         executed_action_key: NestedKey = "executed_action",
+        noise_std: float = 0.0,
     ) -> None:
         super().__init__(
             in_keys=[],
@@ -75,6 +83,10 @@ class ActionMixTransform(Transform):
         self.action_key = action_key
         self.adversary_action_key = adversary_action_key
         self.executed_action_key = executed_action_key
+        if noise_std < 0:
+            raise ValueError(f"noise_std={noise_std} must be >= 0.")
+        self.noise_std = float(noise_std)
+        self._box = None
         self.alpha = alpha
 
     @property
@@ -90,15 +102,22 @@ class ActionMixTransform(Transform):
         action = tensordict.get(self.action_key)
         adversary = tensordict.get(self.adversary_action_key, None)
         if adversary is None:
-            if self._alpha == 0:
-                return action
-            raise KeyError(
-                f"ActionMixTransform(alpha={self._alpha}) got a step without "
-                f"{self.adversary_action_key!r}: add an adversary to the policy (e.g. a "
-                "VertexAdversaryModule after the actor), or set transform.alpha = 0 to let the "
-                "protagonist act alone."
-            )
-        return mix_actions(action, adversary, self._alpha)
+            if self._alpha != 0:
+                raise KeyError(
+                    f"ActionMixTransform(alpha={self._alpha}) got a step without "
+                    f"{self.adversary_action_key!r}: add an adversary to the policy (e.g. a "
+                    "VertexAdversaryModule after the actor), or set transform.alpha = 0 to let the "
+                    "protagonist act alone."
+                )
+            adversary = action  # alpha == 0: the protagonist acts alone
+        executed = mix_actions(action, adversary, self._alpha)
+        if self.noise_std > 0 and exploration_type() == ExplorationType.RANDOM:
+            if self._box is None:
+                spec = self._base_action_spec()
+                self._box = (spec.space.low, spec.space.high)
+            noisy = executed + self.noise_std * torch.randn_like(executed)
+            executed = torch.clamp(noisy, *(b.to(executed) for b in self._box))
+        return executed
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         # ``tensordict`` is a shallow copy: the collected data keeps the protagonist's action.
@@ -137,5 +156,5 @@ class ActionMixTransform(Transform):
         return (
             f"{type(self).__name__}(alpha={self._alpha}, action_key={self.action_key!r}, "
             f"adversary_action_key={self.adversary_action_key!r}, "
-            f"executed_action_key={self.executed_action_key!r})"
+            f"executed_action_key={self.executed_action_key!r}, noise_std={self.noise_std})"
         )

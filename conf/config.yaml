@@ -1,0 +1,24 @@
+# python run.py algo=ear_ddpg env=Hopper-v4 alpha=0.1
+# Schema: torchrl_robust/config.py (typos and wrong types fail at compose time).
+defaults:
+  - base_config
+  - algo: ear_ddpg
+  - env: Hopper-v4
+  - logger: wandb
+  - _self_
+
+alpha: 0.1
+seed: 0
+device: cpu
+
+hydra:
+  run:
+    # Same command -> same folder -> rerunning it resumes from the last checkpoint.
+    dir: outputs/runs/${env.name}/${algo.name}/${hydra:job.override_dirname}
+  sweep:
+    dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra:job.override_dirname}
+  job:
+    config:
+      override_dirname:
+        exclude_keys: [resume, device, threads, logger, logger.mode, hydra.launcher.n_jobs]

@@ -1,0 +1,2 @@
+# MuJoCo Humanoid-v4 (gymnasium). State the env version beside every result.
+name: Humanoid-v4

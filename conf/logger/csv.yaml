@@ -1,0 +1,2 @@
+# metrics.csv only
+backend: csv

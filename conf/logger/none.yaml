@@ -1,0 +1,2 @@
+# no metric files (result.json is always written)
+backend: none

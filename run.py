@@ -1,0 +1,34 @@
+"""Train DDPG, AR-DDPG or EAR-DDPG: ``python run.py algo=ear_ddpg env=Hopper-v4 alpha=0.1``.
+
+A thin Hydra entry point; the trainer, factories and config schema live in
+``torchrl_robust`` (``torchrl_robust.trainers.train``, ``torchrl_robust.config``).
+"""
+
+import sys
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from torchrl_robust.config import register_configs
+from torchrl_robust.trainers import train
+
+register_configs()
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="config")
+def main(cfg: DictConfig) -> dict:
+    run_dir = HydraConfig.get().runtime.output_dir
+    result = train(cfg, run_dir)
+    print(
+        f"[torchrl_robust] {result['status']}: {result['algo']} on {result['env']}, "
+        f"{result['frames']} frames, eval return {result['final_eval_return']}, "
+        f"{result['sec_per_1k_steps']:.2f} s/1k steps -> {run_dir}"
+    )
+    if result["status"] != "complete":
+        sys.exit(130)
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,285 @@
+"""Typed configuration schema for the trainer, registered in Hydra's ConfigStore.
+
+The YAML files under ``conf/`` fill these dataclasses; because the schema is
+structured, a typo (``algo.alpah=0.1``) or a wrong type fails at compose time,
+and :func:`validate_config` rejects bad values (α outside ``[0, 1]``,
+``update_ratio < 1``, an unknown env) before any work starts.
+
+Defaults follow the EAR-DDPG author's code (johnny-kim11/Accelerating-Action-
+Robust-Deep-Deterministic-Policy-Gradient) unless a comment names another source;
+DDPG, AR-DDPG and EAR-DDPG share everything but the ``algo`` group, so a
+comparison measures the algorithm and nothing else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig
+
+from torchrl_robust.modules.vertex_adversary import SEARCH_STRATEGIES
+
+__all__ = [
+    "ALGORITHMS",
+    "AlgoConfig",
+    "Config",
+    "EnvConfig",
+    "ExplorationConfig",
+    "LoggerConfig",
+    "NetworkConfig",
+    "OptimConfig",
+    "TrainConfig",
+    "register_configs",
+    "validate_config",
+]
+
+ALGORITHMS = ("ddpg", "ar_ddpg", "ear_ddpg")
+SCHEDULES = ("alternate", "extra")
+ACTIVATIONS = ("relu", "tanh", "silu", "elu")
+
+
+@dataclass
+class AlgoConfig:
+    """Which algorithm, and its own knobs.
+
+    Attributes:
+        name: ``ddpg`` (nominal training; evaluated against the same attack),
+            ``ar_ddpg`` (learned adversary, Tessler et al. 2019) or ``ear_ddpg``
+            (vertex adversary, Kim & Shibuya 2026).
+        update_ratio: AR-DDPG's K, protagonist updates per adversary update.
+        schedule: AR-DDPG's schedule. ``alternate`` (Tessler's code): every
+            gradient step updates the critic and exactly one player, the adversary
+            when ``step % (K + 1) == 0``; 10:1 and 1:1 then cost the same.
+            ``extra``: the protagonist updates every step and the adversary once
+            every K steps on top; this is the cost the paper's Table 1 implies
+            (1:1 ≈ 1.78× 10:1).
+        search: EAR-DDPG's vertex search: ``exhaustive``, ``sign`` or ``auto``
+            (exhaustive up to 256 vertices, sign beyond; Humanoid needs it).
+        max_vertices: exhaustive search limit (4096 = N ≤ 12).
+        alpha_curriculum: EAR author's α schedule (off by default, not in the
+            paper): α = min(alpha, curriculum_step · ⌊frames / curriculum_every⌋).
+        curriculum_step: α increment of the curriculum.
+        curriculum_every: frames between curriculum increments.
+    """
+
+    name: str = "ear_ddpg"
+    update_ratio: int = 1
+    schedule: str = "extra"
+    search: str = "exhaustive"
+    max_vertices: int = 4096
+    alpha_curriculum: bool = False
+    curriculum_step: float = 0.001
+    curriculum_every: int = 5000
+
+
+@dataclass
+class EnvConfig:
+    """The gymnasium env.
+
+    Attributes:
+        name: a gymnasium id with a continuous, bounded action space.
+        max_episode_steps: override of the env's time limit (``None``: its own).
+        reward_scale: multiplies rewards in the update only (returns are logged
+            unscaled). EAR author: 0.01 (r/100); Tessler: 1.
+        obs_norm: per-feature observation normalisation (``ObservationNorm``
+            initialised from ``obs_norm_steps`` random steps, then frozen).
+        obs_norm_steps: random steps used to initialise the normaliser.
+    """
+
+    name: str = "Hopper-v4"
+    max_episode_steps: int | None = None
+    reward_scale: float = 0.01
+    obs_norm: bool = False
+    obs_norm_steps: int = 1000
+
+
+@dataclass
+class NetworkConfig:
+    """Actor, critic and adversary MLPs (EAR author: 400-300, ReLU actor, SiLU critic)."""
+
+    actor_cells: list[int] = field(default_factory=lambda: [400, 300])
+    critic_cells: list[int] = field(default_factory=lambda: [400, 300])
+    actor_activation: str = "relu"
+    critic_activation: str = "silu"
+
+
+@dataclass
+class OptimConfig:
+    """Optimisers and the TD update (EAR author's values; Tessler: lr 1e-4/1e-3, batch 64, τ 0.01)."""
+
+    actor_lr: float = 1e-4
+    critic_lr: float = 5e-4
+    adversary_lr: float = 1e-4
+    critic_weight_decay: float = 0.0
+    batch_size: int = 128
+    gamma: float = 0.99
+    tau: float = 0.005
+    buffer_size: int = 500_000
+
+
+@dataclass
+class ExplorationConfig:
+    """Exploration noise during collection (never during evaluation).
+
+    Attributes:
+        noise: ``gaussian`` (EAR author) or ``ou`` (Tessler: θ 0.15, σ 0.2, dt 0.01).
+        target: ``mixed`` (noise on the executed mixed action, EAR author) or
+            ``protagonist`` (on the protagonist's action before mixing, Tessler).
+        sigma: noise scale.
+        ou_theta: OU mean reversion.
+        ou_dt: OU time step.
+    """
+
+    noise: str = "gaussian"
+    target: str = "mixed"
+    sigma: float = 0.1
+    ou_theta: float = 0.15
+    ou_dt: float = 0.01
+
+
+@dataclass
+class TrainConfig:
+    """Budget and cadence, in env frames.
+
+    Attributes:
+        total_frames: env frames to collect in all.
+        init_random_frames: uniform-random frames before the policy acts and
+            learning starts (EAR author: 10,000).
+        frames_per_batch: frames collected between update phases (50: both
+            references do 50 env steps, then updates).
+        utd_ratio: gradient steps per env frame (EAR author: 1; Tessler: 0.5).
+        eval_every: frames between evaluations (0: only at the end).
+        eval_episodes: episodes per evaluation.
+        eval_adversary: also evaluate under the vertex adversary at the training α.
+        checkpoint_every: frames between checkpoints (one is always written at the end).
+        log_every: frames between metric rows.
+    """
+
+    total_frames: int = 1_000_000
+    init_random_frames: int = 10_000
+    frames_per_batch: int = 50
+    utd_ratio: float = 1.0
+    eval_every: int = 10_000
+    eval_episodes: int = 5
+    eval_adversary: bool = True
+    checkpoint_every: int = 50_000
+    log_every: int = 1_000
+
+
+@dataclass
+class LoggerConfig:
+    """Where metrics go besides ``metrics.csv``.
+
+    Attributes:
+        backend: ``wandb`` (offline by default: ``wandb sync`` later), ``csv``
+            (``metrics.csv`` only) or ``none`` (no metric files; ``result.json`` still).
+        project: wandb project.
+        mode: wandb mode; ``None`` reads ``WANDB_MODE`` and falls back to ``offline``.
+    """
+
+    backend: str = "wandb"
+    project: str = "torchrl_robust"
+    mode: str | None = None
+
+
+@dataclass
+class Config:
+    """The whole run.
+
+    Attributes:
+        alpha: the NR-MDP α used to train (AR/EAR-DDPG) and to attack at evaluation
+            (all algorithms, DDPG included).
+        seed: seeds torch, numpy, python and the envs.
+        device: ``cpu``, ``cuda`` or ``auto`` (cuda when available).
+        resume: continue from the run directory's last checkpoint if there is one.
+        threads: torch intra-op threads (``0``: leave torch's default).
+    """
+
+    alpha: float = 0.1
+    seed: int = 0
+    device: str = "cpu"
+    resume: bool = True
+    threads: int = 1
+    algo: AlgoConfig = field(default_factory=AlgoConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+
+
+def register_configs() -> None:
+    """Registers the schema as ``base_config`` in Hydra's ConfigStore."""
+    ConfigStore.instance().store(name="base_config", node=Config)
+
+
+def _choice(value: Any, allowed: tuple[str, ...], key: str) -> None:
+    if value not in allowed:
+        raise ValueError(f"{key}={value!r} is not one of {list(allowed)}.")
+
+
+def validate_config(cfg: DictConfig | Config) -> None:
+    """Rejects bad values with a message naming the key; called before any work.
+
+    Raises:
+        ValueError: naming the offending key and value.
+    """
+    import gymnasium as gym
+
+    from torchrl_robust.modules.mixing import check_alpha
+
+    check_alpha(cfg.alpha, "alpha")
+    _choice(cfg.algo.name, ALGORITHMS, "algo.name")
+    _choice(cfg.algo.schedule, SCHEDULES, "algo.schedule")
+    _choice(cfg.algo.search, SEARCH_STRATEGIES, "algo.search")
+    _choice(cfg.exploration.noise, ("gaussian", "ou"), "exploration.noise")
+    _choice(cfg.exploration.target, ("mixed", "protagonist"), "exploration.target")
+    _choice(cfg.logger.backend, ("wandb", "csv", "none"), "logger.backend")
+    _choice(cfg.device, ("cpu", "cuda", "auto"), "device")
+    for key in ("actor_activation", "critic_activation"):
+        _choice(getattr(cfg.network, key), ACTIVATIONS, f"network.{key}")
+    if cfg.algo.update_ratio < 1:
+        raise ValueError(
+            f"algo.update_ratio={cfg.algo.update_ratio} must be >= 1 (K protagonist updates per "
+            "adversary update: 10 for 10:1, 1 for 1:1)."
+        )
+    if cfg.env.name not in gym.registry:
+        raise ValueError(
+            f"env.name={cfg.env.name!r} is not a registered gymnasium env; pick one of the env "
+            "group's configs (Hopper-v4, Walker2d-v4, HalfCheetah-v4, Ant-v4, Humanoid-v4, Pendulum-v1)."
+        )
+    positive = {
+        "train.total_frames": cfg.train.total_frames,
+        "train.frames_per_batch": cfg.train.frames_per_batch,
+        "train.eval_episodes": cfg.train.eval_episodes,
+        "train.checkpoint_every": cfg.train.checkpoint_every,
+        "train.log_every": cfg.train.log_every,
+        "optim.batch_size": cfg.optim.batch_size,
+        "optim.buffer_size": cfg.optim.buffer_size,
+    }
+    for key, value in positive.items():
+        if not value > 0:
+            raise ValueError(f"{key}={value} must be positive.")
+    if cfg.exploration.sigma < 0:
+        raise ValueError(f"exploration.sigma={cfg.exploration.sigma} must be >= 0.")
+    if cfg.exploration.noise == "ou" and cfg.exploration.target == "mixed":
+        raise ValueError(
+            "exploration.noise='ou' with exploration.target='mixed' is not supported: OU noise is "
+            "applied to the protagonist's action (Tessler); use exploration.target=protagonist, or "
+            "exploration.noise=gaussian for noise on the mixed action (EAR author)."
+        )
+    if cfg.train.total_frames % cfg.train.frames_per_batch:
+        raise ValueError(
+            f"train.total_frames={cfg.train.total_frames} is not a multiple of train.frames_per_batch="
+            f"{cfg.train.frames_per_batch}: the collector would overshoot; round it."
+        )
+    for key in ("init_random_frames", "eval_every"):
+        if getattr(cfg.train, key) < 0:
+            raise ValueError(f"train.{key}={getattr(cfg.train, key)} must be >= 0.")
+    if not cfg.train.utd_ratio > 0:
+        raise ValueError(f"train.utd_ratio={cfg.train.utd_ratio} must be positive.")
+    if not 0 < cfg.optim.gamma <= 1 or not 0 < cfg.optim.tau <= 1:
+        raise ValueError(f"optim.gamma={cfg.optim.gamma} and optim.tau={cfg.optim.tau} must be in (0, 1].")

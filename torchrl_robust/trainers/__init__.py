@@ -1,0 +1,43 @@
+"""The trainer: factories, update schedule, checkpoints, metrics and the loop."""
+
+from torchrl_robust.trainers.checkpoint import CheckpointManager
+from torchrl_robust.trainers.evaluation import evaluate
+from torchrl_robust.trainers.factories import (
+    Agent,
+    make_actor,
+    make_agent,
+    make_collector,
+    make_critic,
+    make_env,
+    make_exploration_policy,
+    make_losses,
+    make_optimisers,
+    make_replay_buffer,
+    mix_transform,
+    observation_norm,
+)
+from torchrl_robust.trainers.metrics import MetricsLogger
+from torchrl_robust.trainers.schedule import UpdateSchedule
+from torchrl_robust.trainers.trainer import RunState, train, training_alpha
+
+__all__ = [
+    "Agent",
+    "CheckpointManager",
+    "MetricsLogger",
+    "RunState",
+    "UpdateSchedule",
+    "evaluate",
+    "make_actor",
+    "make_agent",
+    "make_collector",
+    "make_critic",
+    "make_env",
+    "make_exploration_policy",
+    "make_losses",
+    "make_optimisers",
+    "make_replay_buffer",
+    "mix_transform",
+    "observation_norm",
+    "train",
+    "training_alpha",
+]

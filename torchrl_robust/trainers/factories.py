@@ -1,0 +1,247 @@
+"""``make_*`` factories: envs, networks, losses, collector, buffer, optimisers.
+
+Each takes the typed config (or the pieces it needs), so another TorchRL
+pipeline can reuse any of them without the trainer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import (
+    Compose,
+    DoubleToFloat,
+    EnvBase,
+    GymEnv,
+    InitTracker,
+    ObservationNorm,
+    RewardSum,
+    StepCounter,
+    TransformedEnv,
+)
+from torchrl.modules import (
+    MLP,
+    AdditiveGaussianModule,
+    OrnsteinUhlenbeckProcessModule,
+    TanhModule,
+    ValueOperator,
+)
+
+from torchrl_robust.config import AlgoConfig, Config, EnvConfig, NetworkConfig
+from torchrl_robust.envs.action_mix import ActionMixTransform
+from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
+from torchrl_robust.objectives import ARDDPGAdversaryLoss, RobustDDPGLoss
+
+__all__ = [
+    "Agent",
+    "make_actor",
+    "make_agent",
+    "make_collector",
+    "make_critic",
+    "make_env",
+    "make_exploration_policy",
+    "make_losses",
+    "make_optimisers",
+    "make_replay_buffer",
+    "mix_transform",
+    "observation_norm",
+    "resolve_device",
+]
+
+_ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "silu": nn.SiLU, "elu": nn.ELU}
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` → cuda when available; ``cuda`` without a GPU raises a clear error."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError("device=cuda but torch.cuda.is_available() is False: use device=cpu or auto.")
+    return torch.device(name)
+
+
+def make_env(
+    cfg: EnvConfig, alpha: float, *, noise_std: float = 0.0, obs_norm: ObservationNorm | None = None
+) -> TransformedEnv:
+    """A gymnasium env as an NR-MDP: float32 observations, episode return, ``ActionMixTransform``.
+
+    Args:
+        cfg: the env config.
+        alpha: the mixing coefficient of the :class:`ActionMixTransform`.
+        noise_std: Gaussian exploration noise on the mixed action (training env only).
+        obs_norm: an initialised ``ObservationNorm`` to copy (so an eval env uses the
+            training env's statistics); with ``cfg.obs_norm`` and none given, a new one
+            is initialised from ``cfg.obs_norm_steps`` random steps.
+    """
+    kwargs = {} if cfg.max_episode_steps is None else {"max_episode_steps": cfg.max_episode_steps}
+    base = GymEnv(cfg.name, **kwargs)
+    transforms = [DoubleToFloat(), StepCounter(), InitTracker(), RewardSum()]
+    norm = None
+    if cfg.obs_norm:
+        norm = ObservationNorm(in_keys=["observation"], standard_normal=True)
+        if obs_norm is not None:
+            norm.loc, norm.scale = obs_norm.loc.clone(), obs_norm.scale.clone()
+        transforms.append(norm)
+    transforms.append(ActionMixTransform(alpha=alpha, noise_std=noise_std))
+    env = TransformedEnv(base, Compose(*transforms))
+    if norm is not None and obs_norm is None:
+        norm.init_stats(num_iter=cfg.obs_norm_steps, reduce_dim=0, cat_dim=0)
+    return env
+
+
+def observation_norm(env: TransformedEnv) -> ObservationNorm | None:
+    """The env's ``ObservationNorm``, if any (its statistics go into checkpoints)."""
+    return next((t for t in env.transform if isinstance(t, ObservationNorm)), None)
+
+
+def mix_transform(env: TransformedEnv) -> ActionMixTransform:
+    """The env's :class:`ActionMixTransform` (to change α, e.g. for a curriculum or evaluation)."""
+    for t in env.transform:
+        if isinstance(t, ActionMixTransform):
+            return t
+    raise LookupError("the env has no ActionMixTransform")
+
+
+def _mlp(out_features: int, cells: list[int], activation: str) -> MLP:
+    return MLP(out_features=out_features, num_cells=list(cells), activation_class=_ACTIVATIONS[activation])
+
+
+def make_actor(
+    spec: Bounded, cfg: NetworkConfig, *, out_key: str = "action", in_keys=("observation",)
+) -> TensorDictSequential:
+    """A deterministic policy: MLP then ``TanhModule`` into the spec's box (bounds from the spec)."""
+    param_key = f"{out_key}_param"
+    return TensorDictSequential(
+        TensorDictModule(
+            _mlp(spec.shape[-1], cfg.actor_cells, cfg.actor_activation), list(in_keys), [param_key]
+        ),
+        TanhModule([param_key], [out_key], spec=spec),
+    )
+
+
+def make_critic(cfg: NetworkConfig, in_keys=("observation", "action")) -> ValueOperator:
+    """``Q(s, a)``: an MLP on the concatenated inputs, writing ``state_action_value``."""
+    return ValueOperator(
+        _mlp(1, cfg.critic_cells, cfg.critic_activation),
+        in_keys=list(in_keys),
+        out_keys=["state_action_value"],
+    )
+
+
+@dataclass
+class Agent:
+    """The networks of a run. ``adversary`` is a network (AR-DDPG), a vertex module, or ``None``."""
+
+    actor: TensorDictSequential
+    critic: ValueOperator
+    adversary: TensorDictModule | None
+    vertex: VertexAdversaryModule
+    spec: Bounded
+
+
+def make_agent(cfg: Config, env: EnvBase, device: torch.device) -> Agent:
+    """Builds actor, critic and the adversary the algorithm needs, on ``device``.
+
+    ``vertex`` (a :class:`VertexAdversaryModule` on the critic at the configured α
+    and search) exists for every algorithm: EAR-DDPG trains with it and all are
+    evaluated against it.
+    """
+    spec = env.full_action_spec_unbatched["action"].to(device)
+    actor = make_actor(spec, cfg.network).to(device)
+    critic = make_critic(cfg.network).to(device)
+    adversary = None
+    if cfg.algo.name == "ar_ddpg":
+        adversary = make_actor(spec, cfg.network, out_key="adversary_action").to(device)
+    # materialise lazy layers with one real observation
+    td = env.reset().to(device)
+    with torch.no_grad():
+        actor(td)
+        critic(td)
+        if adversary is not None:
+            adversary(td)
+    search = cfg.algo.search if cfg.algo.name == "ear_ddpg" else "auto"
+    vertex = VertexAdversaryModule(
+        critic, spec, alpha=cfg.alpha, search=search, max_vertices=cfg.algo.max_vertices
+    )
+    return Agent(actor, critic, adversary, vertex, spec)
+
+
+def make_losses(cfg: Config, agent: Agent) -> tuple[RobustDDPGLoss, ARDDPGAdversaryLoss | None]:
+    """The protagonist/critic loss (all algorithms) and, for AR-DDPG, the adversary loss."""
+    algo = cfg.algo.name
+    adversary = {"ddpg": None, "ar_ddpg": agent.adversary, "ear_ddpg": agent.vertex}[algo]
+    alpha = 0.0 if algo == "ddpg" else cfg.alpha
+    loss = RobustDDPGLoss(agent.actor, agent.critic, adversary=adversary, alpha=alpha, delay_actor=True)
+    loss.make_value_estimator(gamma=cfg.optim.gamma)
+    adversary_loss = None
+    if algo == "ar_ddpg":
+        adversary_loss = ARDDPGAdversaryLoss(agent.actor, agent.critic, agent.adversary, alpha=alpha)
+    return loss, adversary_loss
+
+
+def make_exploration_policy(
+    cfg: Config, agent: Agent, algo: AlgoConfig | None = None
+) -> TensorDictSequential:
+    """The collector policy: actor, optional protagonist noise, then the adversary.
+
+    Noise on the mixed action is applied by the env's ``ActionMixTransform``
+    (``noise_std``), not here.
+    """
+    algo = algo or cfg.algo
+    modules: list = [agent.actor]
+    exp = cfg.exploration
+    if exp.target == "protagonist" and exp.sigma > 0:
+        if exp.noise == "gaussian":
+            modules.append(
+                AdditiveGaussianModule(agent.spec, sigma_init=exp.sigma, sigma_end=exp.sigma, safe=True)
+            )
+        else:
+            modules.append(
+                OrnsteinUhlenbeckProcessModule(
+                    agent.spec, eps_init=1.0, eps_end=1.0, theta=exp.ou_theta, sigma=exp.sigma, dt=exp.ou_dt
+                )
+            )
+    if algo.name == "ar_ddpg":
+        modules.append(agent.adversary)
+    elif algo.name == "ear_ddpg":
+        modules.append(agent.vertex)
+    return TensorDictSequential(*modules)
+
+
+def make_collector(cfg: Config, env: EnvBase, policy, *, frames_done: int, device: torch.device) -> Collector:
+    """A single-process ``Collector`` for the frames still to collect (resume-aware)."""
+    remaining = cfg.train.total_frames - frames_done
+    return Collector(
+        env,
+        policy,
+        frames_per_batch=cfg.train.frames_per_batch,
+        total_frames=remaining,
+        init_random_frames=max(0, cfg.train.init_random_frames - frames_done),
+        policy_device=device,
+        auto_register_policy_transforms=False,
+    )
+
+
+def make_replay_buffer(cfg: Config) -> TensorDictReplayBuffer:
+    """A uniform replay buffer on a ``LazyTensorStorage`` (no prefetch thread: see the notes)."""
+    return TensorDictReplayBuffer(
+        storage=LazyTensorStorage(cfg.optim.buffer_size), batch_size=cfg.optim.batch_size
+    )
+
+
+def make_optimisers(cfg: Config, agent: Agent) -> dict[str, torch.optim.Optimizer]:
+    """Adam per network (critic with its weight decay)."""
+    opts = {
+        "actor": torch.optim.Adam(agent.actor.parameters(), lr=cfg.optim.actor_lr),
+        "critic": torch.optim.Adam(
+            agent.critic.parameters(), lr=cfg.optim.critic_lr, weight_decay=cfg.optim.critic_weight_decay
+        ),
+    }
+    if agent.adversary is not None:
+        opts["adversary"] = torch.optim.Adam(agent.adversary.parameters(), lr=cfg.optim.adversary_lr)
+    return opts

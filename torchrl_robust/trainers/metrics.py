@@ -1,0 +1,104 @@
+"""Metric sinks: a tidy ``metrics.csv`` in the run directory, and wandb (offline by default)."""
+
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+from typing import Any
+
+__all__ = ["MetricsLogger"]
+
+
+class MetricsLogger:
+    """Writes one row per ``log(step, metrics)``: ``metrics.csv`` (long format) and wandb.
+
+    ``metrics.csv`` has the columns ``step, key, value`` so rows with different
+    keys (training vs evaluation) live in one file and append cleanly after a
+    resume. Rows after the resumed frame are dropped first, so a resumed run
+    never holds two rows for one step.
+
+    Args:
+        run_dir: the run directory.
+        backend: ``"wandb"`` (CSV + wandb), ``"csv"`` or ``"none"`` (nothing).
+        config: the resolved config, stored with the wandb run.
+        project: wandb project name.
+        mode: wandb mode; ``None`` takes ``WANDB_MODE`` or falls back to ``"offline"``.
+        resume_step: the frame count a resumed run restarts from.
+    """
+
+    def __init__(
+        self,
+        run_dir: str | os.PathLike,
+        backend: str = "csv",
+        *,
+        config: dict[str, Any] | None = None,
+        project: str = "torchrl_robust",
+        mode: str | None = None,
+        resume_step: int | None = None,
+        name: str | None = None,
+    ) -> None:
+        self.run_dir = Path(run_dir)
+        self.backend = backend
+        self.path = self.run_dir / "metrics.csv"
+        self._wandb = None
+        if backend == "none":
+            return
+        if resume_step is not None and self.path.exists():
+            self._truncate(resume_step)
+        new = not self.path.exists()
+        self._file = open(self.path, "a", newline="")
+        self._writer = csv.writer(self._file)
+        if new:
+            self._writer.writerow(["step", "key", "value"])
+        if backend == "wandb":
+            import wandb
+
+            mode = mode or os.environ.get("WANDB_MODE") or "offline"
+            self._wandb = wandb.init(
+                project=project,
+                dir=str(self.run_dir),
+                config=config,
+                mode=mode,
+                name=name,
+                id=self._wandb_id(),
+                resume="allow",
+                settings=wandb.Settings(silent=True),
+            )
+
+    def _wandb_id(self) -> str:
+        # One wandb run per run directory, also across resumes.
+        path = self.run_dir / ".wandb_id"
+        if not path.exists():
+            import wandb
+
+            path.write_text(wandb.util.generate_id())
+        return path.read_text().strip()
+
+    def _truncate(self, step: int) -> None:
+        with open(self.path, newline="") as f:
+            rows = list(csv.reader(f))
+        kept = [rows[0]] + [r for r in rows[1:] if int(r[0]) <= step]
+        tmp = self.path.with_suffix(".tmp")
+        with open(tmp, "w", newline="") as f:
+            csv.writer(f).writerows(kept)
+        os.replace(tmp, self.path)
+
+    def log(self, step: int, metrics: dict[str, float]) -> None:
+        """Records ``metrics`` at frame ``step``."""
+        if self.backend == "none" or not metrics:
+            return
+        for key, value in metrics.items():
+            self._writer.writerow([step, key, f"{float(value):.6g}"])
+        self._file.flush()
+        if self._wandb is not None:
+            self._wandb.log(dict(metrics), step=step)
+
+    def close(self) -> None:
+        """Flushes and closes the sinks."""
+        if self.backend == "none":
+            return
+        self._file.close()
+        if self._wandb is not None:
+            self._wandb.finish()
+            self._wandb = None

@@ -1,0 +1,429 @@
+"""The training loop shared by DDPG, AR-DDPG and EAR-DDPG: collect, update, evaluate, checkpoint."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import signal
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.objectives import SoftUpdate
+from tqdm.auto import tqdm
+
+from torchrl_robust.config import Config, validate_config
+from torchrl_robust.modules.mixing import mix_actions
+from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
+from torchrl_robust.trainers.checkpoint import CheckpointManager, get_rng_state, set_rng_state
+from torchrl_robust.trainers.evaluation import evaluate
+from torchrl_robust.trainers.factories import (
+    make_agent,
+    make_collector,
+    make_env,
+    make_exploration_policy,
+    make_losses,
+    make_optimisers,
+    make_replay_buffer,
+    mix_transform,
+    observation_norm,
+    resolve_device,
+)
+from torchrl_robust.trainers.metrics import MetricsLogger
+from torchrl_robust.trainers.schedule import UpdateSchedule
+
+__all__ = ["RunState", "train", "training_alpha"]
+
+
+@dataclass
+class RunState:
+    """Counters and timers that a checkpoint restores (all derivable state is recomputed)."""
+
+    frames: int = 0
+    updates: int = 0
+    critic_updates: int = 0
+    actor_updates: int = 0
+    adversary_updates: int = 0
+    update_carry: float = 0.0
+    train_time: float = 0.0
+    collect_time: float = 0.0
+    update_time: float = 0.0
+    learn_frames: int = 0
+    learn_time: float = 0.0
+    best_eval: float = -math.inf
+    last_eval: float | None = None
+    last_eval_adversary: float | None = None
+    next_eval: int = 0
+    next_log: int = 0
+    next_checkpoint: int = 0
+    recent_returns: list[float] = field(default_factory=list)
+
+
+def training_alpha(cfg: Config, frames: int) -> float:
+    """The α the env and losses use at ``frames`` (0 for DDPG; the curriculum if enabled)."""
+    if cfg.algo.name == "ddpg":
+        return 0.0
+    if not cfg.algo.alpha_curriculum:
+        return cfg.alpha
+    steps = frames // cfg.algo.curriculum_every
+    return min(cfg.alpha, round(steps * cfg.algo.curriculum_step, 10))
+
+
+def _seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def _write_json(path: Path, payload: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(payload, indent=2, default=float))
+    os.replace(tmp, path)
+
+
+class _StopFlag:
+    """SIGINT/SIGTERM set a flag; the loop checkpoints at the next batch and stops."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _StopFlag:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self._previous[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread (e.g. some launchers): no handler
+                pass
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self.signum = signum
+
+    def __exit__(self, *exc) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+class _Trainer:
+    def __init__(self, cfg: Config, run_dir: Path) -> None:
+        self.cfg, self.run_dir = cfg, run_dir
+        self.device = resolve_device(cfg.device)
+        if cfg.threads > 0:
+            torch.set_num_threads(cfg.threads)
+        _seed_everything(cfg.seed)
+        self.env = make_env(cfg.env, training_alpha(cfg, 0), noise_std=self._mixed_noise())
+        self.env.set_seed(cfg.seed)
+        self.eval_env = make_env(cfg.env, 0.0, obs_norm=observation_norm(self.env))
+        self.eval_env.set_seed(cfg.seed + 1_000_003)
+        self.agent = make_agent(cfg, self.env, self.device)
+        self.loss, self.adversary_loss = make_losses(cfg, self.agent)
+        self.target_updater = SoftUpdate(self.loss, tau=cfg.optim.tau)
+        self.optimisers = make_optimisers(cfg, self.agent)
+        self.buffer = make_replay_buffer(cfg)
+        self.schedule = UpdateSchedule(
+            has_adversary=cfg.algo.name == "ar_ddpg",
+            update_ratio=cfg.algo.update_ratio,
+            schedule=cfg.algo.schedule,
+        )
+        # The test-time attack: the worst vertex at the configured α, for every algorithm.
+        self.attack = VertexAdversaryModule(
+            self.agent.critic, self.agent.spec, alpha=cfg.alpha, search="auto"
+        )
+        self.checkpoints = CheckpointManager(run_dir / "checkpoints")
+        self.state = RunState(next_eval=cfg.train.eval_every, next_checkpoint=cfg.train.checkpoint_every)
+
+    def _mixed_noise(self) -> float:
+        exp = self.cfg.exploration
+        return exp.sigma if exp.target == "mixed" else 0.0
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict[str, Any]:
+        norm = observation_norm(self.env)
+        return {
+            "run_state": self.state.__dict__.copy(),
+            "actor": self.agent.actor.state_dict(),
+            "critic": self.agent.critic.state_dict(),
+            "adversary": None if self.agent.adversary is None else self.agent.adversary.state_dict(),
+            "loss": self.loss.state_dict(),
+            "optimisers": {k: o.state_dict() for k, o in self.optimisers.items()},
+            "obs_norm": None if norm is None else norm.state_dict(),
+            "rng": get_rng_state(),
+            "config": OmegaConf.to_container(OmegaConf.structured(self.cfg), resolve=True),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.state = RunState(**state["run_state"])
+        self.agent.actor.load_state_dict(state["actor"])
+        self.agent.critic.load_state_dict(state["critic"])
+        if self.agent.adversary is not None:
+            self.agent.adversary.load_state_dict(state["adversary"])
+        self.loss.load_state_dict(state["loss"])
+        for key, opt in self.optimisers.items():
+            opt.load_state_dict(state["optimisers"][key])
+        for env in (self.env, self.eval_env):
+            norm = observation_norm(env)
+            if norm is not None and state["obs_norm"] is not None:
+                norm.load_state_dict(state["obs_norm"])
+        set_rng_state(state["rng"])
+        # a resumed run starts new episodes: reseed so it does not replay the first ones
+        self.env.set_seed(self.cfg.seed + self.state.frames)
+
+    def save_checkpoint(self) -> Path:
+        return self.checkpoints.save(self.state_dict(), self.state.frames, self.buffer)
+
+    # ------------------------------------------------------------------ update
+    def _set_alpha(self, alpha: float) -> None:
+        mix_transform(self.env).alpha = alpha
+        self.loss.alpha = alpha
+        if self.adversary_loss is not None:
+            self.adversary_loss.alpha = alpha
+
+    def update(self, sample: TensorDictBase) -> dict[str, torch.Tensor]:
+        """One gradient step: critic always, players as the schedule says."""
+        if self.cfg.env.reward_scale != 1.0:
+            sample.set(("next", "reward"), sample.get(("next", "reward")) * self.cfg.env.reward_scale)
+        update_actor, update_adversary = self.schedule.players(self.state.updates)
+        for opt in self.optimisers.values():
+            opt.zero_grad(set_to_none=True)
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            loss_value, meta = self.loss.loss_value(sample)
+            total = loss_value
+            out = {"loss_value": loss_value.detach(), "q_pred": meta["pred_value"].mean()}
+            if update_actor:
+                loss_actor, meta_actor = self.loss.loss_actor(sample)
+                total = total + loss_actor
+                out["loss_actor"] = loss_actor.detach()
+            if update_adversary:
+                loss_adversary, _ = self.adversary_loss.adversary_loss(sample)
+                total = total + loss_adversary
+                out["loss_adversary"] = loss_adversary.detach()
+        total.backward()
+        self.optimisers["critic"].step()
+        self.state.critic_updates += 1
+        if update_actor:
+            self.optimisers["actor"].step()
+            self.state.actor_updates += 1
+        if update_adversary:
+            self.optimisers["adversary"].step()
+            self.state.adversary_updates += 1
+        self.target_updater.step()
+        self.state.updates += 1
+        return out
+
+    @torch.no_grad()
+    def vertex_q_gap(self, sample: TensorDictBase) -> float:
+        """Mean ``Q(s, π(s)) - min_v Q(s, mix(π(s), v))`` at the configured α: what the attack costs."""
+        td = sample.select(*self.agent.actor.in_keys).clone()
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = self.agent.actor(td)
+            nominal = self.agent.critic(td.clone())["state_action_value"]
+            adversary = self.attack(td.clone())["adversary_action"]
+            td.set("action", mix_actions(td["action"], adversary, self.cfg.alpha))
+            attacked = self.agent.critic(td)["state_action_value"]
+        return (nominal - attacked).mean().item()
+
+    # ------------------------------------------------------------------ evaluation
+    def run_evaluation(self) -> dict[str, float]:
+        cfg = self.cfg
+        nominal = evaluate(self.eval_env, self.agent.actor, episodes=cfg.train.eval_episodes)
+        metrics = {"eval/return": float(np.mean(nominal)), "eval/return_std": float(np.std(nominal))}
+        self.state.last_eval = metrics["eval/return"]
+        self.state.best_eval = max(self.state.best_eval, metrics["eval/return"])
+        if cfg.train.eval_adversary and cfg.alpha > 0:
+            attacked = evaluate(
+                self.eval_env,
+                self.agent.actor,
+                episodes=cfg.train.eval_episodes,
+                alpha=cfg.alpha,
+                adversary=self.attack,
+            )
+            metrics["eval/return_vertex_adversary"] = float(np.mean(attacked))
+            self.state.last_eval_adversary = metrics["eval/return_vertex_adversary"]
+        return metrics
+
+    # ------------------------------------------------------------------ loop
+    def timing(self) -> dict[str, float]:
+        s = self.state
+        per_1k = 1000.0 * s.learn_time / s.learn_frames if s.learn_frames else float("nan")
+        return {
+            "time/sec_per_1k_steps": per_1k,
+            "time/fps": s.frames / s.train_time if s.train_time else float("nan"),
+            "time/collect_s": s.collect_time,
+            "time/update_s": s.update_time,
+        }
+
+    def run(self, logger: MetricsLogger, stop: _StopFlag) -> str:
+        cfg, s = self.cfg, self.state
+        policy = make_exploration_policy(cfg, self.agent)
+        collector = make_collector(cfg, self.env, policy, frames_done=s.frames, device=self.device)
+        pbar = tqdm(total=cfg.train.total_frames, initial=s.frames, unit="frames", disable=None)
+        postfix: dict[str, float] = {}
+        log_acc: dict[str, list[float]] = {}
+        status = "complete"
+        sample = None
+        tick = time.perf_counter()
+        try:
+            for data in collector:
+                collected = time.perf_counter()
+                batch_frames = data.numel()
+                s.frames += batch_frames
+                self.buffer.extend(data.reshape(-1))
+                done = data["next", "done"].squeeze(-1)
+                if done.any():
+                    s.recent_returns.extend(data["next", "episode_reward"][done].squeeze(-1).tolist())
+                    s.recent_returns = s.recent_returns[-10:]
+                learning = (
+                    s.frames > cfg.train.init_random_frames and len(self.buffer) >= cfg.optim.batch_size
+                )
+                if learning:
+                    s.update_carry += cfg.train.utd_ratio * batch_frames
+                    n_updates, s.update_carry = int(s.update_carry), s.update_carry - int(s.update_carry)
+                    for _ in range(n_updates):
+                        sample = self.buffer.sample().to(self.device)
+                        for k, v in self.update(sample).items():
+                            log_acc.setdefault(k, []).append(v.item())
+                    collector.update_policy_weights_()
+                self._set_alpha(training_alpha(cfg, s.frames))
+                updated = time.perf_counter()
+                s.collect_time += collected - tick
+                s.update_time += updated - collected
+                s.train_time += updated - tick
+                if learning:
+                    s.learn_frames += batch_frames
+                    s.learn_time += updated - tick
+                pbar.update(batch_frames)
+
+                if s.frames >= s.next_log or s.frames >= cfg.train.total_frames:
+                    s.next_log = s.frames + cfg.train.log_every
+                    metrics = {f"train/{k}": float(np.mean(v)) for k, v in log_acc.items()}
+                    log_acc.clear()
+                    if s.recent_returns:
+                        metrics["train/episode_return"] = float(np.mean(s.recent_returns))
+                        postfix["train"] = round(metrics["train/episode_return"], 1)
+                    if sample is not None:
+                        metrics["train/vertex_q_gap"] = self.vertex_q_gap(sample)
+                    metrics["train/alpha"] = training_alpha(cfg, s.frames)
+                    metrics["train/updates"] = s.updates
+                    metrics.update(self.timing())
+                    logger.log(s.frames, metrics)
+                # the final evaluation happens after the loop, once
+                if cfg.train.eval_every and s.next_eval <= s.frames < cfg.train.total_frames:
+                    s.next_eval += cfg.train.eval_every
+                    metrics = self.run_evaluation()
+                    postfix["eval"] = round(metrics["eval/return"], 1)
+                    logger.log(s.frames, metrics)
+                pbar.set_postfix(postfix, refresh=False)
+                if s.frames >= s.next_checkpoint and s.frames < cfg.train.total_frames:
+                    s.next_checkpoint += cfg.train.checkpoint_every
+                    self.save_checkpoint()
+                if stop.signum is not None:
+                    status = "interrupted"
+                    break
+                tick = time.perf_counter()
+        finally:
+            collector.shutdown()
+            pbar.close()
+        return status
+
+
+def _as_config(cfg: DictConfig | Config) -> Config:
+    if isinstance(cfg, Config):
+        return cfg
+    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(Config), cfg))
+
+
+def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any]:
+    """Trains one run in ``run_dir`` and returns its ``result.json`` content.
+
+    Everything lands in ``run_dir``: ``config.yaml``, ``metrics.csv`` (and the
+    wandb run), ``checkpoints/`` and ``result.json``. With ``cfg.resume`` (the
+    default) a run directory holding a checkpoint continues from it and ends at
+    the same total frame count; one holding a complete ``result.json`` is not
+    trained again. SIGINT/SIGTERM write a checkpoint before returning with
+    ``status == "interrupted"``.
+    """
+    cfg = _as_config(cfg)
+    validate_config(cfg)
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    result_path = run_dir / "result.json"
+    if result_path.exists():
+        previous = json.loads(result_path.read_text())
+        if previous.get("status") == "complete":
+            if not cfg.resume:
+                raise FileExistsError(
+                    f"{run_dir} already holds a complete run (result.json) and resume=false: pick "
+                    "another hydra.run.dir rather than overwrite it."
+                )
+            return previous
+    checkpoints = CheckpointManager(run_dir / "checkpoints")
+    if not cfg.resume and checkpoints.latest_path is not None:
+        raise FileExistsError(
+            f"{run_dir} holds checkpoints and resume=false: pick another hydra.run.dir, or resume=true."
+        )
+    OmegaConf.save(OmegaConf.structured(cfg), run_dir / "config.yaml")
+    started = time.perf_counter()
+    trainer = _Trainer(cfg, run_dir)
+    resumed_from = None
+    loaded = checkpoints.load(trainer.buffer) if cfg.resume else None
+    if loaded is not None:
+        trainer.load_state_dict(loaded[0])
+        resumed_from = trainer.state.frames
+    logger = MetricsLogger(
+        run_dir,
+        cfg.logger.backend,
+        config=OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True),
+        project=cfg.logger.project,
+        mode=cfg.logger.mode,
+        resume_step=resumed_from,
+        name=f"{cfg.algo.name}-{cfg.env.name}-a{cfg.alpha}-s{cfg.seed}",
+    )
+    try:
+        with _StopFlag() as stop:
+            status = trainer.run(logger, stop)
+            trainer._set_alpha(training_alpha(cfg, trainer.state.frames))
+            if status == "complete":
+                logger.log(trainer.state.frames, trainer.run_evaluation())
+            trainer.save_checkpoint()
+    finally:
+        logger.close()
+    s = trainer.state
+    result = {
+        "status": status,
+        "algo": cfg.algo.name,
+        "env": cfg.env.name,
+        "alpha": cfg.alpha,
+        "seed": cfg.seed,
+        "update_ratio": cfg.algo.update_ratio if cfg.algo.name == "ar_ddpg" else None,
+        "schedule": cfg.algo.schedule if cfg.algo.name == "ar_ddpg" else None,
+        "search": trainer.agent.vertex.resolved_search if cfg.algo.name == "ear_ddpg" else None,
+        "frames": s.frames,
+        "total_frames": cfg.train.total_frames,
+        "updates": {
+            "critic": s.critic_updates,
+            "actor": s.actor_updates,
+            "adversary": s.adversary_updates,
+        },
+        "final_eval_return": s.last_eval,
+        "final_eval_return_vertex_adversary": s.last_eval_adversary,
+        "best_eval_return": None if s.best_eval == -math.inf else s.best_eval,
+        "wall_time_s": time.perf_counter() - started,
+        "train_time_s": s.train_time,
+        "collect_time_s": s.collect_time,
+        "update_time_s": s.update_time,
+        "sec_per_1k_steps": trainer.timing()["time/sec_per_1k_steps"],
+        "resumed_from_frame": resumed_from,
+        "device": str(trainer.device),
+        "threads": torch.get_num_threads(),
+    }
+    if status == "complete":
+        _write_json(result_path, result)
+    return result
