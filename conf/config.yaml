@@ -14,10 +14,10 @@ device: cpu
 hydra:
   run:
     # Same command -> same folder -> rerunning it resumes from the last checkpoint.
-    dir: outputs/runs/${env.name}/${algo.name}/${hydra:job.override_dirname}
+    dir: outputs/runs/${env.name}/${algo.name}/${trr_dirname:${hydra:job.override_dirname}}
   sweep:
     dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra:job.override_dirname}
+    subdir: ${hydra:job.num}_${trr_dirname:${hydra:job.override_dirname}}
   job:
     config:
       override_dirname:

@@ -13,11 +13,12 @@ comparison measures the algorithm and nothing else.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig
+from omegaconf import OmegaConf
 
 from torchrl_robust.modules.vertex_adversary import SEARCH_STRATEGIES
 
@@ -31,7 +32,9 @@ __all__ = [
     "NetworkConfig",
     "OptimConfig",
     "TrainConfig",
+    "config_differences",
     "register_configs",
+    "short_dirname",
     "validate_config",
 ]
 
@@ -211,9 +214,50 @@ class Config:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
 
 
+def short_dirname(name: str, max_len: int = 96) -> str:
+    """A folder name for a job: ``name`` itself when short, else a prefix plus a stable hash.
+
+    Used as the ``${trr_dirname:...}`` resolver on ``hydra.job.override_dirname``:
+    file names are limited to 255 bytes, and long override lists exceed that.
+
+    Examples:
+        >>> short_dirname("algo=ddpg,seed=0")
+        'algo=ddpg,seed=0'
+        >>> len(short_dirname("x" * 400)) <= 96
+        True
+    """
+    if not name:
+        return "default"
+    if len(name) <= max_len:
+        return name
+    digest = hashlib.sha1(name.encode()).hexdigest()[:10]
+    return f"{name[: max_len - 11]}-{digest}"
+
+
 def register_configs() -> None:
-    """Registers the schema as ``base_config`` in Hydra's ConfigStore."""
+    """Registers the schema as ``base_config`` in Hydra's ConfigStore, and the ``trr_dirname`` resolver."""
     ConfigStore.instance().store(name="base_config", node=Config)
+    if not OmegaConf.has_resolver("trr_dirname"):
+        OmegaConf.register_new_resolver("trr_dirname", short_dirname)
+
+
+# Keys that may change between a run and its resume: they do not change what is trained.
+RESUMABLE_KEYS = ("resume", "device", "threads", "logger")
+
+
+def config_differences(saved: dict, current: dict, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two config containers (ignoring ``RESUMABLE_KEYS``)."""
+    diffs = []
+    for key in sorted(set(saved) | set(current)):
+        dotted = f"{prefix}{key}"
+        if not prefix and key in RESUMABLE_KEYS:
+            continue
+        a, b = saved.get(key), current.get(key)
+        if isinstance(a, dict) and isinstance(b, dict):
+            diffs.extend(config_differences(a, b, f"{dotted}."))
+        elif a != b:
+            diffs.append(f"{dotted}: {a!r} -> {b!r}")
+    return diffs
 
 
 def _choice(value: Any, allowed: tuple[str, ...], key: str) -> None:
@@ -221,7 +265,7 @@ def _choice(value: Any, allowed: tuple[str, ...], key: str) -> None:
         raise ValueError(f"{key}={value!r} is not one of {list(allowed)}.")
 
 
-def validate_config(cfg: DictConfig | Config) -> None:
+def validate_config(cfg: Config) -> None:
     """Rejects bad values with a message naming the key; called before any work.
 
     Raises:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import os
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -70,9 +71,7 @@ class MetricsLogger:
         # One wandb run per run directory, also across resumes.
         path = self.run_dir / ".wandb_id"
         if not path.exists():
-            import wandb
-
-            path.write_text(wandb.util.generate_id())
+            path.write_text(uuid.uuid4().hex[:12])
         return path.read_text().strip()
 
     def _truncate(self, step: int) -> None:

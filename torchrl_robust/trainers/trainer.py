@@ -20,7 +20,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SoftUpdate
 from tqdm.auto import tqdm
 
-from torchrl_robust.config import Config, validate_config
+from torchrl_robust.config import Config, config_differences, validate_config
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 from torchrl_robust.trainers.checkpoint import CheckpointManager, get_rng_state, set_rng_state
@@ -79,7 +79,7 @@ def training_alpha(cfg: Config, frames: int) -> float:
 
 def _seed_everything(seed: int) -> None:
     random.seed(seed)
-    np.random.seed(seed)
+    np.random.seed(seed)  # noqa: NPY002 - the global RNG other libraries draw from
     torch.manual_seed(seed)
 
 
@@ -198,7 +198,7 @@ class _Trainer:
             total = loss_value
             out = {"loss_value": loss_value.detach(), "q_pred": meta["pred_value"].mean()}
             if update_actor:
-                loss_actor, meta_actor = self.loss.loss_actor(sample)
+                loss_actor, _ = self.loss.loss_actor(sample)
                 total = total + loss_actor
                 out["loss_actor"] = loss_actor.detach()
             if update_adversary:
@@ -369,14 +369,29 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
         raise FileExistsError(
             f"{run_dir} holds checkpoints and resume=false: pick another hydra.run.dir, or resume=true."
         )
-    OmegaConf.save(OmegaConf.structured(cfg), run_dir / "config.yaml")
-    started = time.perf_counter()
+    current = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)
+    saved_path = run_dir / "config.yaml"
+    if cfg.resume and checkpoints.latest_path is not None and saved_path.exists():
+        diffs = config_differences(OmegaConf.to_container(OmegaConf.load(saved_path)), current)
+        if diffs:
+            raise ValueError(
+                f"{run_dir} holds a checkpoint of a run with another config ({'; '.join(diffs)}): "
+                "resuming would mix two experiments; pick another hydra.run.dir."
+            )
+    OmegaConf.save(OmegaConf.structured(cfg), saved_path)
+    started, started_at = time.perf_counter(), time.time()
     trainer = _Trainer(cfg, run_dir)
-    resumed_from = None
+    resumed = None
     loaded = checkpoints.load(trainer.buffer) if cfg.resume else None
     if loaded is not None:
         trainer.load_state_dict(loaded[0])
-        resumed_from = trainer.state.frames
+        resumed = {
+            "frame": trainer.state.frames,
+            "updates": trainer.state.updates,
+            "buffer_size": len(trainer.buffer),
+            "checkpoint": loaded[1].name,
+        }
+    resumed_from = None if resumed is None else resumed["frame"]
     logger = MetricsLogger(
         run_dir,
         cfg.logger.backend,
@@ -415,12 +430,14 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
         "final_eval_return": s.last_eval,
         "final_eval_return_vertex_adversary": s.last_eval_adversary,
         "best_eval_return": None if s.best_eval == -math.inf else s.best_eval,
-        "wall_time_s": time.perf_counter() - started,
+        "wall_time_s": time.perf_counter() - started,  # this invocation (a resume restarts it)
         "train_time_s": s.train_time,
         "collect_time_s": s.collect_time,
         "update_time_s": s.update_time,
         "sec_per_1k_steps": trainer.timing()["time/sec_per_1k_steps"],
-        "resumed_from_frame": resumed_from,
+        "resumed": resumed,
+        "started_at": started_at,
+        "finished_at": time.time(),
         "device": str(trainer.device),
         "threads": torch.get_num_threads(),
     }

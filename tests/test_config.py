@@ -1,0 +1,88 @@
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.errors import ConfigCompositionException
+from omegaconf import OmegaConf
+
+from torchrl_robust.config import Config, register_configs, validate_config
+from torchrl_robust.trainers.trainer import _as_config, training_alpha
+
+CONF = str(Path(__file__).resolve().parents[1] / "conf")
+ALGOS = ["ddpg", "ar_ddpg", "ear_ddpg"]
+ENVS = ["Hopper-v4", "Walker2d-v4", "HalfCheetah-v4", "Ant-v4", "Humanoid-v4", "Pendulum-v1"]
+
+register_configs()
+
+
+def _compose(*overrides):
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+@pytest.mark.parametrize("env", ENVS)
+def test_every_algo_env_composes(algo, env):
+    overrides = [f"algo={algo}", f"env={env}"]
+    if env == "Humanoid-v4" and algo == "ear_ddpg":
+        overrides.append("algo.search=auto")
+    cfg = _compose(*overrides)
+    assert cfg.algo.name == algo and cfg.env.name == env
+    typed = _as_config(cfg)
+    assert isinstance(typed, Config)
+    validate_config(typed)
+
+
+def test_defaults_are_shared_across_algorithms():
+    """Only the algo group differs: networks, optimisers, buffer, exploration and budget are equal."""
+    cfgs = [OmegaConf.to_container(_compose(f"algo={a}")) for a in ALGOS]
+    for key in ("network", "optim", "exploration", "train", "env"):
+        assert cfgs[0][key] == cfgs[1][key] == cfgs[2][key], key
+
+
+def test_tessler_preset():
+    cfg = _compose("algo=ar_ddpg", "+preset=tessler")
+    assert cfg.network.actor_cells == [64, 64] and cfg.algo.schedule == "alternate"
+    validate_config(_as_config(cfg))
+
+
+def test_curriculum_alpha():
+    cfg = _as_config(_compose("algo=ear_ddpg", "algo.alpha_curriculum=true", "alpha=0.1"))
+    assert training_alpha(cfg, 0) == 0.0
+    assert training_alpha(cfg, 12_000) == pytest.approx(0.002)
+    assert training_alpha(cfg, 10_000_000) == 0.1
+    assert training_alpha(_as_config(_compose("algo=ddpg")), 5000) == 0.0
+
+
+@pytest.mark.parametrize(
+    ("override", "match"),
+    [
+        ("algo.alpah=0.1", "alpah"),
+        ("seed=abc", "seed"),
+        ("train.total_frames=lots", "total_frames"),
+        ("env=Pong-v5", "Pong-v5"),
+    ],
+)
+def test_compose_errors(override, match):
+    with pytest.raises(ConfigCompositionException) as info:
+        _compose(override)
+    assert match in str(info.value) + str(info.value.__cause__)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
+        (["alpha=1.5"], r"alpha=1.5 is outside \[0, 1\]"),
+        (["alpha=-0.1"], r"alpha=-0.1 is outside"),
+        (["algo=ar_ddpg", "algo.update_ratio=0"], "algo.update_ratio=0 must be >= 1"),
+        (["env.name=NoSuchEnv-v0"], "env.name='NoSuchEnv-v0' is not a registered gymnasium env"),
+        (["algo.schedule=sometimes"], "algo.schedule='sometimes' is not one of"),
+        (["algo.search=grid"], "algo.search='grid' is not one of"),
+        (["train.total_frames=1001"], "not a multiple of train.frames_per_batch"),
+        (["exploration.noise=ou"], "exploration.noise='ou' with exploration.target='mixed'"),
+    ],
+)
+def test_validation_errors(overrides, match):
+    cfg = _as_config(_compose(*overrides))
+    with pytest.raises(ValueError, match=match):
+        validate_config(cfg)
