@@ -1,6 +1,6 @@
 """torchrl_robust: action-robust RL (NR-MDP, AR-DDPG, EAR-DDPG) as native TorchRL components."""
 
-from torchrl_robust.envs import ActionMixTransform
+from torchrl_robust.envs import ActionMixTransform, MujocoPerturbation, set_mujoco_scales
 from torchrl_robust.modules import SEARCH_STRATEGIES, VertexAdversaryModule, check_alpha, mix_actions
 from torchrl_robust.objectives import ARDDPGAdversaryLoss, RobustDDPGLoss
 
@@ -11,7 +11,9 @@ __all__ = [
     "ARDDPGAdversaryLoss",
     "ActionMixTransform",
     "RobustDDPGLoss",
+    "MujocoPerturbation",
     "VertexAdversaryModule",
     "check_alpha",
     "mix_actions",
+    "set_mujoco_scales",
 ]

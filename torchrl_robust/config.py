@@ -89,6 +89,13 @@ class EnvConfig:
         obs_norm: per-feature observation normalisation (``ObservationNorm``
             initialised from ``obs_norm_steps`` random steps, then frozen).
         obs_norm_steps: random steps used to initialise the normaliser.
+        mass_scale: MuJoCo ``body_mass`` × factor (domain shift for training; the
+            evaluation grid sets its own).
+        friction_scale: MuJoCo ``geom_friction`` × factor.
+        mass_bodies: body names whose mass is scaled (``None``: all bodies).
+        friction_geoms: geom names whose friction is scaled (``None``: all geoms;
+            Hopper's floor alone does nothing below 2.0, see the notes).
+        scale_inertia: scale ``body_inertia`` with the mass (the AR papers do not).
     """
 
     name: str = "Hopper-v4"
@@ -96,6 +103,22 @@ class EnvConfig:
     reward_scale: float = 0.01
     obs_norm: bool = False
     obs_norm_steps: int = 1000
+    mass_scale: float = 1.0
+    friction_scale: float = 1.0
+    mass_bodies: list[str] | None = None
+    friction_geoms: list[str] | None = None
+    scale_inertia: bool = False
+
+    @property
+    def perturbed(self) -> bool:
+        """Whether the config asks for non-nominal MuJoCo parameters."""
+        return (
+            self.mass_scale != 1.0
+            or self.friction_scale != 1.0
+            or self.scale_inertia
+            or self.mass_bodies is not None
+            or self.friction_geoms is not None
+        )
 
 
 @dataclass
@@ -315,6 +338,9 @@ def validate_config(cfg: Config) -> None:
             "applied to the protagonist's action (Tessler); use exploration.target=protagonist, or "
             "exploration.noise=gaussian for noise on the mixed action (EAR author)."
         )
+    for key in ("mass_scale", "friction_scale"):
+        if not getattr(cfg.env, key) > 0:
+            raise ValueError(f"env.{key}={getattr(cfg.env, key)} must be a positive factor (1.0 = nominal).")
     if cfg.train.total_frames % cfg.train.frames_per_batch:
         raise ValueError(
             f"train.total_frames={cfg.train.total_frames} is not a multiple of train.frames_per_batch="

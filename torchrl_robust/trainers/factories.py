@@ -34,6 +34,7 @@ from torchrl.modules import (
 
 from torchrl_robust.config import AlgoConfig, Config, EnvConfig, NetworkConfig
 from torchrl_robust.envs.action_mix import ActionMixTransform
+from torchrl_robust.envs.mujoco_params import MujocoPerturbation
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 from torchrl_robust.objectives import ARDDPGAdversaryLoss, RobustDDPGLoss
 
@@ -66,7 +67,12 @@ def resolve_device(name: str) -> torch.device:
 
 
 def make_env(
-    cfg: EnvConfig, alpha: float, *, noise_std: float = 0.0, obs_norm: ObservationNorm | None = None
+    cfg: EnvConfig,
+    alpha: float,
+    *,
+    noise_std: float = 0.0,
+    obs_norm: ObservationNorm | None = None,
+    perturbable: bool = False,
 ) -> TransformedEnv:
     """A gymnasium env as an NR-MDP: float32 observations, episode return, ``ActionMixTransform``.
 
@@ -77,6 +83,9 @@ def make_env(
         obs_norm: an initialised ``ObservationNorm`` to copy (so an eval env uses the
             training env's statistics); with ``cfg.obs_norm`` and none given, a new one
             is initialised from ``cfg.obs_norm_steps`` random steps.
+        perturbable: add a :class:`MujocoPerturbation` even at nominal factors (so
+            an evaluation can change them per cell); it is added anyway when the
+            config asks for non-nominal MuJoCo parameters.
     """
     kwargs = {} if cfg.max_episode_steps is None else {"max_episode_steps": cfg.max_episode_steps}
     base = GymEnv(cfg.name, **kwargs)
@@ -87,6 +96,16 @@ def make_env(
         if obs_norm is not None:
             norm.loc, norm.scale = obs_norm.loc.clone(), obs_norm.scale.clone()
         transforms.append(norm)
+    if perturbable or cfg.perturbed:
+        transforms.append(
+            MujocoPerturbation(
+                cfg.mass_scale,
+                cfg.friction_scale,
+                bodies=cfg.mass_bodies,
+                geoms=cfg.friction_geoms,
+                scale_inertia=cfg.scale_inertia,
+            )
+        )
     transforms.append(ActionMixTransform(alpha=alpha, noise_std=noise_std))
     env = TransformedEnv(base, Compose(*transforms))
     if norm is not None and obs_norm is None:
