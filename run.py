@@ -1,16 +1,20 @@
 """Train DDPG, AR-DDPG or EAR-DDPG: ``python run.py algo=ear_ddpg env=Hopper-v4 alpha=0.1``.
 
-A thin Hydra entry point; the trainer, factories and config schema live in
-``torchrl_robust`` (``torchrl_robust.trainers.train``, ``torchrl_robust.config``).
+With ``checkpoint=<run dir>`` it evaluates that run on ``grid`` instead, e.g.
+``python run.py -m +sweep=body_mass checkpoint=<run dir>``.
+
+A thin Hydra entry point; the trainer, the evaluation job, factories and config
+schema live in ``torchrl_robust``.
 """
 
 import sys
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
-from torchrl_robust.config import register_configs
+from torchrl_robust.config import Config, register_configs
+from torchrl_robust.evaluation.job import run_grid_job
 from torchrl_robust.trainers import train
 
 register_configs()
@@ -19,6 +23,15 @@ register_configs()
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> dict:
     run_dir = HydraConfig.get().runtime.output_dir
+    if cfg.checkpoint:
+        typed = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(Config), cfg))
+        payload = run_grid_job(typed, run_dir)
+        seconds = sum(r["wall_time_s"] for r in payload["runs"])
+        print(
+            f"[torchrl_robust] evaluated {len(payload['runs'])} run(s) in {seconds:.1f} s "
+            f"-> {run_dir}/grid.json"
+        )
+        return payload
     result = train(cfg, run_dir)
     print(
         f"[torchrl_robust] {result['status']}: {result['algo']} on {result['env']}, "

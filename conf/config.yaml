@@ -21,4 +21,8 @@ hydra:
   job:
     config:
       override_dirname:
-        exclude_keys: [resume, device, threads, logger, logger.mode, hydra.launcher.n_jobs]
+        exclude_keys: [resume, device, threads, logger, logger.mode, hydra.launcher.n_jobs, checkpoint, sweep]
+  callbacks:
+    # summary.csv / summary.json / plots at the sweep root when a multirun ends (failed jobs listed)
+    summary:
+      _target_: torchrl_robust.evaluation.summary.SummaryCallback

@@ -28,6 +28,7 @@ __all__ = [
     "Config",
     "EnvConfig",
     "ExplorationConfig",
+    "GridConfig",
     "LoggerConfig",
     "NetworkConfig",
     "OptimConfig",
@@ -211,6 +212,33 @@ class LoggerConfig:
 
 
 @dataclass
+class GridConfig:
+    """The robustness grid an evaluation job runs (``checkpoint=<run dir>``).
+
+    Cells are masses × frictions × perturbations; factors are relative to the
+    nominal MuJoCo model. Perturbations: ``none``, ``random_action:p``,
+    ``nr_random:α``, ``vertex:α`` (see :mod:`torchrl_robust.evaluation.grid`).
+
+    Attributes:
+        masses: body-mass factors (all bodies).
+        frictions: friction factors (all geoms).
+        perturbations: action perturbations.
+        episodes: deterministic episodes per cell.
+        seed: episode ``e`` of every cell and run uses env seed ``seed + e`` (paired).
+        workers: processes sharing the cells (each builds its env once).
+        scale_inertia: scale ``body_inertia`` with the mass.
+    """
+
+    masses: list[float] = field(default_factory=lambda: [1.0])
+    frictions: list[float] = field(default_factory=lambda: [1.0])
+    perturbations: list[str] = field(default_factory=lambda: ["none"])
+    episodes: int = 10
+    seed: int = 12_345
+    workers: int = 2
+    scale_inertia: bool = False
+
+
+@dataclass
 class Config:
     """The whole run.
 
@@ -221,6 +249,8 @@ class Config:
         device: ``cpu``, ``cuda`` or ``auto`` (cuda when available).
         resume: continue from the run directory's last checkpoint if there is one.
         threads: torch intra-op threads (``0``: leave torch's default).
+        checkpoint: a run directory (or a folder of them) to evaluate on ``grid``
+            instead of training.
     """
 
     alpha: float = 0.1
@@ -228,6 +258,8 @@ class Config:
     device: str = "cpu"
     resume: bool = True
     threads: int = 1
+    checkpoint: str | None = None
+    grid: GridConfig = field(default_factory=GridConfig)
     algo: AlgoConfig = field(default_factory=AlgoConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
@@ -251,6 +283,7 @@ def short_dirname(name: str, max_len: int = 96) -> str:
     """
     if not name:
         return "default"
+    name = name.replace("/", "_")  # override values may be paths
     if len(name) <= max_len:
         return name
     digest = hashlib.sha1(name.encode()).hexdigest()[:10]
@@ -265,7 +298,7 @@ def register_configs() -> None:
 
 
 # Keys that may change between a run and its resume: they do not change what is trained.
-RESUMABLE_KEYS = ("resume", "device", "threads", "logger")
+RESUMABLE_KEYS = ("resume", "device", "threads", "logger", "checkpoint", "grid")
 
 
 def config_differences(saved: dict, current: dict, prefix: str = "") -> list[str]:

@@ -210,9 +210,10 @@ class MujocoPerturbation(Transform):
         )
 
     def set_container(self, container) -> None:
-        """Attaches to an env and validates the names against its model at once."""
+        """Attaches to an env; applies (and validates names) at once when the env is reachable."""
         super().set_container(container)
-        self._apply_scales()
+        if self.parent is not None:  # inside a Compose not yet attached: applied at the first reset
+            self._apply_scales()
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         self._apply_scales()

@@ -60,6 +60,7 @@ class RunState:
     learn_time: float = 0.0
     best_eval: float = -math.inf
     last_eval: float | None = None
+    last_eval_std: float | None = None
     last_eval_adversary: float | None = None
     next_eval: int = 0
     next_log: int = 0
@@ -236,6 +237,7 @@ class _Trainer:
         nominal = evaluate(self.eval_env, self.agent.actor, episodes=cfg.train.eval_episodes)
         metrics = {"eval/return": float(np.mean(nominal)), "eval/return_std": float(np.std(nominal))}
         self.state.last_eval = metrics["eval/return"]
+        self.state.last_eval_std = metrics["eval/return_std"]
         self.state.best_eval = max(self.state.best_eval, metrics["eval/return"])
         if cfg.train.eval_adversary and cfg.alpha > 0:
             attacked = evaluate(
@@ -428,6 +430,8 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
             "adversary": s.adversary_updates,
         },
         "final_eval_return": s.last_eval,
+        "final_eval_return_std": s.last_eval_std,
+        "eval_episodes": cfg.train.eval_episodes,
         "final_eval_return_vertex_adversary": s.last_eval_adversary,
         "best_eval_return": None if s.best_eval == -math.inf else s.best_eval,
         "wall_time_s": time.perf_counter() - started,  # this invocation (a resume restarts it)

@@ -1,0 +1,27 @@
+"""Robustness evaluation: parameter and action-perturbation grids, sweep summaries, plots."""
+
+from torchrl_robust.evaluation.grid import (
+    PERTURBATION_KINDS,
+    Cell,
+    evaluate_grid,
+    load_run,
+    parse_perturbation,
+)
+from torchrl_robust.evaluation.job import find_runs, run_grid_job
+from torchrl_robust.evaluation.stats import mean_ci
+from torchrl_robust.evaluation.summary import SummaryCallback, algo_label, collect_rows, write_summary
+
+__all__ = [
+    "PERTURBATION_KINDS",
+    "Cell",
+    "SummaryCallback",
+    "algo_label",
+    "collect_rows",
+    "evaluate_grid",
+    "find_runs",
+    "load_run",
+    "mean_ci",
+    "parse_perturbation",
+    "run_grid_job",
+    "write_summary",
+]

@@ -1,0 +1,244 @@
+"""Evaluate a trained run over a grid of MuJoCo parameters and action perturbations.
+
+A grid cell is ``(mass, friction, perturbation kind, level)``. Each cell runs the
+deterministic protagonist for a fixed number of episodes whose seeds
+(``seed + episode``) are the same for every run and cell, so comparisons across
+algorithms are paired. The cells are split over worker processes; each worker
+builds its env once and changes the MuJoCo parameters between cells (nominal ×
+factor from cached values), so an 11 × 11 grid costs ``workers`` env set-ups,
+not 121.
+
+Perturbation kinds:
+
+- ``none``: the protagonist alone.
+- ``random_action:p``: with probability ``p`` per step the executed action is
+  uniform in the box (Tessler et al.'s test).
+- ``nr_random:α``: the NR mix with a uniformly random adversary at ``α``.
+- ``vertex:α``: the worst-case vertex adversary at ``α`` on the run's own critic
+  (a test-time attack none of the references offers).
+"""
+
+from __future__ import annotations
+
+import itertools
+import multiprocessing as mp
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from torchrl_robust.envs.mujoco_params import set_mujoco_scales
+from torchrl_robust.evaluation.stats import mean_ci
+
+__all__ = ["PERTURBATION_KINDS", "Cell", "evaluate_grid", "load_run", "parse_perturbation"]
+
+PERTURBATION_KINDS = ("none", "random_action", "nr_random", "vertex")
+
+
+def parse_perturbation(spec: str) -> tuple[str, float]:
+    """``"vertex:0.1"`` → ``("vertex", 0.1)``; ``"none"`` → ``("none", 0.0)``.
+
+    Raises:
+        ValueError: an unknown kind or a level outside ``[0, 1]``.
+    """
+    kind, _, level = str(spec).partition(":")
+    if kind not in PERTURBATION_KINDS:
+        raise ValueError(f"perturbation {spec!r}: kind {kind!r} is not one of {list(PERTURBATION_KINDS)}.")
+    if kind == "none":
+        return kind, 0.0
+    try:
+        value = float(level)
+    except ValueError:
+        raise ValueError(f"perturbation {spec!r} needs a level, e.g. '{kind}:0.1'.") from None
+    if not 0 <= value <= 1:
+        raise ValueError(f"perturbation {spec!r}: level {value} is outside [0, 1].")
+    return kind, value
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One grid cell."""
+
+    mass: float
+    friction: float
+    kind: str
+    level: float
+
+
+class _RandomAction(TensorDictModuleBase):
+    """With probability ``p`` per step, replaces the action by a uniform draw in the box."""
+
+    def __init__(self, spec, p: float, key: str = "action") -> None:
+        super().__init__()
+        self.spec, self.p, self.key = spec, p, key
+        self.in_keys, self.out_keys = [key], [key]
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        action = td.get(self.key)
+        swap = torch.rand((*action.shape[:-1], 1)) < self.p
+        td.set(self.key, torch.where(swap, self.spec.rand(action.shape[:-1]).to(action), action))
+        return td
+
+
+class _RandomAdversary(TensorDictModuleBase):
+    """A uniformly random adversary action."""
+
+    def __init__(self, spec, key: str = "adversary_action") -> None:
+        super().__init__()
+        self.spec, self.key = spec, key
+        self.in_keys, self.out_keys = ["action"], [key]
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        td.set(self.key, self.spec.rand(td.get("action").shape[:-1]))
+        return td
+
+
+def load_run(run_dir: str | Path, *, perturbable: bool = True):
+    """Rebuilds a finished run's env (with a ``MujocoPerturbation``) and networks from its last checkpoint.
+
+    Returns:
+        ``(cfg, env, agent)``.
+    """
+    from omegaconf import OmegaConf
+
+    from torchrl_robust.config import Config
+    from torchrl_robust.trainers.checkpoint import CheckpointManager
+    from torchrl_robust.trainers.factories import make_agent, make_env, observation_norm
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.yaml").exists():
+        raise FileNotFoundError(f"{run_dir} is not a run directory (no config.yaml).")
+    cfg = OmegaConf.to_object(
+        OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(run_dir / "config.yaml"))
+    )
+    loaded = CheckpointManager(run_dir / "checkpoints").load()
+    if loaded is None:
+        raise FileNotFoundError(f"{run_dir} has no checkpoint to evaluate.")
+    state = loaded[0]
+    env = make_env(cfg.env, 0.0, perturbable=perturbable)
+    norm = observation_norm(env)
+    if norm is not None:
+        norm.load_state_dict(state["obs_norm"])
+    agent = make_agent(cfg, env, torch.device("cpu"))
+    agent.actor.load_state_dict(state["actor"])
+    agent.critic.load_state_dict(state["critic"])
+    return cfg, env, agent
+
+
+def _policy(agent, cell: Cell, search: str) -> tuple[TensorDictModuleBase, float]:
+    from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
+
+    if cell.kind == "none":
+        return agent.actor, 0.0
+    if cell.kind == "random_action":
+        return TensorDictSequential(agent.actor, _RandomAction(agent.spec, cell.level)), 0.0
+    if cell.kind == "nr_random":
+        return TensorDictSequential(agent.actor, _RandomAdversary(agent.spec)), cell.level
+    attack = VertexAdversaryModule(agent.critic, agent.spec, alpha=cell.level, search=search)
+    return TensorDictSequential(agent.actor, attack), cell.level
+
+
+def _run_cells(run_dir: str, cells: list[Cell], episodes: int, seed: int, scale_inertia: bool) -> list[dict]:
+    from torchrl_robust.trainers.factories import mix_transform
+
+    torch.set_num_threads(1)
+    _, env, agent = load_run(run_dir)
+    transform = mix_transform(env)
+    rows = []
+    for cell in cells:
+        set_mujoco_scales(
+            env, mass_scale=cell.mass, friction_scale=cell.friction, scale_inertia=scale_inertia
+        )
+        policy, alpha = _policy(agent, cell, "auto")
+        transform.alpha = alpha
+        returns, lengths = [], []
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            for episode in range(episodes):
+                env.set_seed(seed + episode)
+                torch.manual_seed(seed + episode)  # the random perturbations are paired too
+                rollout = env.rollout(100_000, policy, break_when_any_done=True)
+                returns.append(rollout["next", "reward"].sum().item())
+                lengths.append(rollout.numel())
+        rows.append({**cell.__dict__, "returns": returns, "lengths": lengths})
+    env.close()
+    return rows
+
+
+def evaluate_grid(
+    run_dir: str | Path,
+    *,
+    masses: Sequence[float] = (1.0,),
+    frictions: Sequence[float] = (1.0,),
+    perturbations: Sequence[str] = ("none",),
+    episodes: int = 10,
+    seed: int = 12_345,
+    workers: int = 2,
+    scale_inertia: bool = False,
+) -> dict[str, Any]:
+    """Evaluates the run in ``run_dir`` on every cell of masses × frictions × perturbations.
+
+    Returns:
+        ``{"run": {...}, "rows": [...], "wall_time_s": ..., "cells": n}``; each row holds
+        the cell, the per-episode returns and lengths, and mean/std/95% CI.
+    """
+    from omegaconf import OmegaConf
+
+    for name, values in (("mass", masses), ("friction", frictions)):
+        for v in values:
+            if not v > 0:
+                raise ValueError(f"{name} factor {v} must be positive (1.0 = nominal).")
+    kinds = [parse_perturbation(p) for p in perturbations]
+    cells = [Cell(float(m), float(f), k, lv) for m, f, (k, lv) in itertools.product(masses, frictions, kinds)]
+    run_dir = Path(run_dir)
+    cfg = OmegaConf.load(run_dir / "config.yaml")
+    workers = max(1, min(workers, len(cells)))
+    started = time.perf_counter()
+    chunks = [cells[i::workers] for i in range(workers)]
+    args = [(str(run_dir), chunk, episodes, seed, scale_inertia) for chunk in chunks]
+    if workers == 1:
+        parts = [_run_cells(*args[0])]
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            parts = pool.starmap(_run_cells, args)
+    rows = sorted(
+        (row for part in parts for row in part),
+        key=lambda r: (r["kind"], r["level"], r["mass"], r["friction"]),
+    )
+    for row in rows:
+        stats = mean_ci(row["returns"])
+        row.update(
+            return_mean=stats["mean"],
+            return_std=stats["std"],
+            ci_low=stats["ci_low"],
+            ci_high=stats["ci_high"],
+            episodes=stats["n"],
+        )
+    result_path = run_dir / "result.json"
+    run_info = {
+        "run_dir": str(run_dir),
+        "algo": cfg.algo.name,
+        "alpha": float(cfg.alpha),
+        "seed": int(cfg.seed),
+        "env": cfg.env.name,
+        "update_ratio": int(cfg.algo.update_ratio) if cfg.algo.name == "ar_ddpg" else None,
+        "frames": None,
+    }
+    if result_path.exists():
+        import json
+
+        run_info["frames"] = json.loads(result_path.read_text()).get("frames")
+    return {
+        "run": run_info,
+        "rows": rows,
+        "cells": len(cells),
+        "episodes_per_cell": episodes,
+        "episode_seeds": [seed + e for e in range(episodes)],
+        "workers": workers,
+        "wall_time_s": time.perf_counter() - started,
+    }

@@ -1,0 +1,184 @@
+"""Headless matplotlib plots of a sweep summary: heatmaps, mass curves, learning curves."""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from torchrl_robust.evaluation.stats import mean_ci
+
+__all__ = ["plot_heatmaps", "plot_learning_curves", "plot_mass_curves", "plot_summary", "read_summary"]
+
+_ORDER = ["DDPG", "AR-DDPG (10:1)", "AR-DDPG (1:1)", "AR-DDPG", "EAR-DDPG"]
+
+
+def read_summary(path: str | Path) -> list[dict]:
+    """Rows of a ``summary.csv`` with numbers parsed; failed rows dropped."""
+    rows = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            if r["status"] != "ok" or not r["return_mean"]:
+                continue
+            for key in ("alpha", "mass", "friction", "level", "return_mean"):
+                r[key] = float(r[key])
+            rows.append(r)
+    return rows
+
+
+def _labels(rows: list[dict]) -> list[str]:
+    present = {r["label"] for r in rows}
+    return [lb for lb in _ORDER if lb in present] + sorted(present - set(_ORDER))
+
+
+def _cell_means(rows: list[dict], label: str) -> dict[tuple[float, float], list[float]]:
+    cells = defaultdict(list)
+    for r in rows:
+        if r["label"] == label and r["perturbation"] == "none":
+            cells[(r["mass"], r["friction"])].append(r["return_mean"])
+    return cells
+
+
+def plot_heatmaps(rows: list[dict], out: str | Path) -> Path | None:
+    """Figure-1-style heatmaps: one panel per algorithm, mass × friction, one shared colour scale."""
+    rows = [r for r in rows if r["perturbation"] == "none"]
+    masses = sorted({r["mass"] for r in rows})
+    frictions = sorted({r["friction"] for r in rows})
+    if not rows or (len(masses) < 2 and len(frictions) < 2):
+        return None
+    labels = _labels(rows)
+    grids = {}
+    for label in labels:
+        cells = _cell_means(rows, label)
+        grid = np.full((len(frictions), len(masses)), np.nan)
+        for (m, f), values in cells.items():
+            grid[frictions.index(f), masses.index(m)] = np.mean(values)
+        grids[label] = grid
+    vmin = np.nanmin([np.nanmin(g) for g in grids.values()])
+    vmax = np.nanmax([np.nanmax(g) for g in grids.values()])
+    fig, axes = plt.subplots(
+        1,
+        len(labels),
+        figsize=(1 + 0.55 * len(masses) * len(labels), 1.5 + 0.5 * len(frictions)),
+        squeeze=False,
+    )
+    image = None
+    for ax, label in zip(axes[0], labels):
+        grid = grids[label]
+        image = ax.imshow(grid, origin="lower", aspect="auto", vmin=vmin, vmax=vmax, cmap="viridis")
+        ax.set_xticks(range(len(masses)), [f"{m:g}" for m in masses], fontsize=7)
+        ax.set_yticks(range(len(frictions)), [f"{f:g}" for f in frictions], fontsize=7)
+        ax.set_xlabel("body mass ×")
+        ax.set_ylabel("friction ×")
+        seeds = max((len(v) for v in _cell_means(rows, label).values()), default=0)
+        ax.set_title(f"{label} ({seeds} seed{'s' if seeds != 1 else ''})", fontsize=9)
+        for i in range(grid.shape[0]):
+            for j in range(grid.shape[1]):
+                if math.isnan(grid[i, j]):
+                    continue
+                shade = (grid[i, j] - vmin) / (vmax - vmin + 1e-12)
+                ax.text(
+                    j,
+                    i,
+                    f"{grid[i, j]:.0f}",
+                    ha="center",
+                    va="center",
+                    fontsize=6,
+                    color="black" if shade > 0.6 else "white",
+                )
+    envs = sorted({r["env"] for r in rows})
+    alphas = sorted({r["alpha"] for r in rows})
+    fig.suptitle(
+        f"{', '.join(envs)}: evaluation return (α_train = {', '.join(f'{a:g}' for a in alphas)})", fontsize=10
+    )
+    fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label="return")
+    path = Path(out) / "heatmaps.png"
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def plot_mass_curves(rows: list[dict], out: str | Path, friction: float = 1.0) -> Path | None:
+    """Return vs body-mass factor at ``friction``, one line per algorithm, 95% CI band over seeds."""
+    rows = [r for r in rows if r["perturbation"] == "none" and r["friction"] == friction]
+    if len({r["mass"] for r in rows}) < 2:
+        return None
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label in _labels(rows):
+        cells = _cell_means(rows, label)
+        masses = sorted(m for m, _ in cells)
+        stats = [mean_ci(cells[(m, friction)]) for m in masses]
+        mean = np.array([s["mean"] for s in stats])
+        ax.plot(masses, mean, marker="o", label=label)
+        low = np.array([s["ci_low"] for s in stats])
+        if not np.isnan(low).all():
+            ax.fill_between(masses, low, [s["ci_high"] for s in stats], alpha=0.2)
+    seeds = max(len(v) for label in _labels(rows) for v in _cell_means(rows, label).values())
+    ax.set_xlabel("body mass ×")
+    ax.set_ylabel("evaluation return")
+    ax.set_title(
+        f"{', '.join(sorted({r['env'] for r in rows}))}, friction × {friction:g} ({seeds} seeds, 95% CI)"
+    )
+    ax.legend()
+    path = Path(out) / "mass_curves.png"
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def plot_learning_curves(run_dirs: dict[str, list[Path]], out: str | Path) -> Path | None:
+    """``eval/return`` against frames from each run's ``metrics.csv``, mean over seeds per algorithm."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    drew = False
+    for label, dirs in run_dirs.items():
+        curves = []
+        for d in dirs:
+            path = Path(d) / "metrics.csv"
+            if not path.exists():
+                continue
+            with open(path, newline="") as f:
+                pts = [
+                    (int(r["step"]), float(r["value"]))
+                    for r in csv.DictReader(f)
+                    if r["key"] == "eval/return"
+                ]
+            if pts:
+                curves.append(dict(pts))
+        if not curves:
+            continue
+        steps = sorted(set.intersection(*(set(c) for c in curves)))
+        mean = [np.mean([c[s] for c in curves]) for s in steps]
+        ax.plot(steps, mean, label=f"{label} ({len(curves)} seeds)")
+        drew = True
+    if not drew:
+        plt.close(fig)
+        return None
+    ax.set_xlabel("frames")
+    ax.set_ylabel("evaluation return (nominal)")
+    ax.legend()
+    path = Path(out) / "learning_curves.png"
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def plot_summary(summary_csv: str | Path, out: str | Path) -> list[Path]:
+    """All plots a summary supports, written next to it; returns their paths."""
+    rows = read_summary(summary_csv)
+    runs: dict[str, set[Path]] = defaultdict(set)
+    for r in rows:
+        if r.get("run_dir"):
+            runs[r["label"]].add(Path(r["run_dir"]))
+    paths = [
+        plot_heatmaps(rows, out),
+        plot_mass_curves(rows, out),
+        plot_learning_curves({k: sorted(v) for k, v in runs.items()}, out),
+    ]
+    return [p for p in paths if p is not None]
