@@ -115,6 +115,11 @@ def plot_mass_curves(rows: list[dict], out: str | Path, friction: float = 1.0) -
         cells = _cell_means(rows, label)
         masses = sorted(m for m, _ in cells)
         stats = [mean_ci(cells[(m, friction)]) for m in masses]
+        if all(s["n"] == 1 for s in stats):  # one seed: the band is the episodes' CI of that run
+            episode_ci = {r["mass"]: r for r in rows if r["label"] == label}
+            for m, s in zip(masses, stats):
+                s["ci_low"] = float(episode_ci[m].get("ci_low") or "nan")
+                s["ci_high"] = float(episode_ci[m].get("ci_high") or "nan")
         mean = np.array([s["mean"] for s in stats])
         ax.plot(masses, mean, marker="o", label=label)
         low = np.array([s["ci_low"] for s in stats])
@@ -123,9 +128,9 @@ def plot_mass_curves(rows: list[dict], out: str | Path, friction: float = 1.0) -
     seeds = max(len(v) for label in _labels(rows) for v in _cell_means(rows, label).values())
     ax.set_xlabel("body mass ×")
     ax.set_ylabel("evaluation return")
-    ax.set_title(
-        f"{', '.join(sorted({r['env'] for r in rows}))}, friction × {friction:g} ({seeds} seeds, 95% CI)"
-    )
+    band = "95% CI over seeds" if seeds > 1 else "95% CI over episodes"
+    envs = ", ".join(sorted({r["env"] for r in rows}))
+    ax.set_title(f"{envs}, friction × {friction:g} ({seeds} seed{'s' if seeds != 1 else ''}, {band})")
     ax.legend()
     path = Path(out) / "mass_curves.png"
     fig.savefig(path, dpi=120, bbox_inches="tight")

@@ -1,6 +1,6 @@
 """Gather a sweep folder into ``summary.csv`` / ``summary.json`` and plots.
 
-``python -m torchrl_robust.evaluation.summary <sweep dir>`` rebuilds both from the
+``python -m torchrl_robust.evaluation <sweep dir>`` rebuilds both from the
 job folders (each holding ``grid.json`` for an evaluation job, ``result.json`` for a
 training job); a job folder with neither is listed as failed. The same runs at
 the end of every multirun through :class:`SummaryCallback`.

@@ -1,0 +1,215 @@
+"""Robustness grids on a short-trained Hopper-v4 policy, sweeps through Hydra launchers, plots."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from torchrl_robust.config import register_configs
+from torchrl_robust.evaluation import evaluate_grid, mean_ci, parse_perturbation, write_summary
+from torchrl_robust.evaluation.plots import plot_summary
+from torchrl_robust.trainers import train
+
+ROOT = Path(__file__).resolve().parents[1]
+register_configs()
+
+
+def _train_tiny(run_dir, algo="ear_ddpg", seed=0):
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose(
+            "config",
+            overrides=[
+                f"algo={algo}",
+                f"seed={seed}",
+                "env=Hopper-v4",
+                "logger=csv",
+                "train.total_frames=600",
+                "train.init_random_frames=300",
+                "train.eval_every=0",
+                "train.eval_episodes=1",
+                "network.actor_cells=[16]",
+                "network.critic_cells=[16]",
+                "optim.batch_size=32",
+            ],
+        )
+    return train(cfg, run_dir)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("trained")
+    for algo in ("ddpg", "ear_ddpg"):
+        _train_tiny(root / algo, algo=algo)
+    return root
+
+
+def test_parse_perturbation():
+    assert parse_perturbation("none") == ("none", 0.0)
+    assert parse_perturbation("vertex:0.1") == ("vertex", 0.1)
+    with pytest.raises(ValueError, match="kind 'worst'"):
+        parse_perturbation("worst:0.1")
+    with pytest.raises(ValueError, match="needs a level"):
+        parse_perturbation("vertex")
+    with pytest.raises(ValueError, match="outside"):
+        parse_perturbation("random_action:1.5")
+
+
+def test_grid_rows_are_correct_and_paired(trained):
+    kwargs = dict(
+        masses=[0.5, 1.0],
+        frictions=[1.0, 1.5],
+        perturbations=["none", "vertex:0.2", "random_action:0.3", "nr_random:0.2"],
+        episodes=3,
+        workers=2,
+    )
+    out = evaluate_grid(trained / "ear_ddpg", **kwargs)
+    rows = out["rows"]
+    assert out["cells"] == len(rows) == 2 * 2 * 4
+    assert out["run"]["algo"] == "ear_ddpg" and out["episode_seeds"] == [12345, 12346, 12347]
+    for row in rows:
+        stats = mean_ci(row["returns"])
+        assert row["episodes"] == 3 == len(row["returns"])
+        assert row["return_mean"] == pytest.approx(stats["mean"])
+        assert row["ci_low"] <= row["return_mean"] <= row["ci_high"]
+    # same seeds -> same episodes: a second evaluation (one worker) reproduces every return
+    again = evaluate_grid(trained / "ear_ddpg", **{**kwargs, "workers": 1})
+    assert [r["returns"] for r in again["rows"]] == [r["returns"] for r in rows]
+    by_cell = {(r["mass"], r["friction"], r["kind"]): r for r in rows}
+    # the mass really changes what happens
+    assert by_cell[(0.5, 1.0, "none")]["returns"] != by_cell[(1.0, 1.0, "none")]["returns"]
+
+
+def test_grid_rejects_bad_factors(trained):
+    with pytest.raises(ValueError, match="mass factor 0 must be positive"):
+        evaluate_grid(trained / "ddpg", masses=[0], episodes=1)
+
+
+def _run_sweep(sweep_dir, launcher, *overrides):
+    cmd = [
+        sys.executable,
+        str(ROOT / "run.py"),
+        "-m",
+        "+sweep=body_mass",
+        f"hydra/launcher={launcher}",
+        "grid.masses=[0.5,1.0]",
+        "grid.episodes=2",
+        "grid.workers=1",
+        f"hydra.sweep.dir={sweep_dir}",
+        *overrides,
+    ]
+    env = {**os.environ, "WANDB_MODE": "disabled"}
+    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+
+
+def _summary(sweep_dir):
+    with open(sweep_dir / "summary.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("launcher", ["local", "submitit_local"])
+def test_sweep_over_checkpoints_aggregates(trained, tmp_path, launcher):
+    sweep = tmp_path / launcher
+    proc = _run_sweep(sweep, launcher, f"checkpoint={trained / 'ddpg'},{trained / 'ear_ddpg'}")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    rows = _summary(sweep)
+    assert len(rows) == 4 and {r["status"] for r in rows} == {"ok"}
+    assert sorted({r["label"] for r in rows}) == ["DDPG", "EAR-DDPG"]
+    assert {float(r["mass"]) for r in rows} == {0.5, 1.0}
+    payload = json.loads((sweep / "summary.json").read_text())
+    assert payload["jobs"] == 2 and payload["failed_jobs"] == []
+    assert (sweep / "mass_curves.png").exists()
+
+
+def test_failing_job_is_reported_and_the_rest_survive(trained, tmp_path):
+    sweep = tmp_path / "failing"
+    proc = _run_sweep(sweep, "local", f"checkpoint={trained / 'ddpg'},{tmp_path / 'no_such_run'}")
+    assert proc.returncode != 0  # the multirun reports the failure...
+    rows = _summary(sweep)  # ...and the summary still has everything
+    failed = [r for r in rows if r["status"] == "failed"]
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert len(failed) == 1 and "no run directory" in failed[0]["error"]
+    assert len(ok) == 2 and {r["label"] for r in ok} == {"DDPG"}
+
+
+def test_summary_cli_rebuilds(trained, tmp_path):
+    sweep = tmp_path / "cli"
+    assert _run_sweep(sweep, "local", f"checkpoint={trained / 'ear_ddpg'}").returncode == 0
+    for name in ("summary.csv", "summary.json", "mass_curves.png"):
+        (sweep / name).unlink()
+    proc = subprocess.run(
+        [sys.executable, "-m", "torchrl_robust.evaluation", str(sweep)],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert len(_summary(sweep)) == 2 and (sweep / "mass_curves.png").exists()
+
+
+def test_plots_from_a_summary_fixture(tmp_path):
+    """A synthetic sweep: 3 algorithms × 2 seeds × 3 masses × 2 frictions."""
+    fields = [
+        "status",
+        "job",
+        "algo",
+        "label",
+        "alpha",
+        "seed",
+        "env",
+        "mass",
+        "friction",
+        "perturbation",
+        "level",
+        "return_mean",
+        "return_std",
+        "ci_low",
+        "ci_high",
+        "episodes",
+        "run_dir",
+        "error",
+    ]
+    with open(tmp_path / "summary.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        for label, algo, base in (
+            ("DDPG", "ddpg", 800),
+            ("AR-DDPG (1:1)", "ar_ddpg", 1500),
+            ("EAR-DDPG", "ear_ddpg", 1600),
+        ):
+            for seed in (0, 1):
+                for m in (0.5, 1.0, 1.5):
+                    for fr in (0.5, 1.0):
+                        w.writerow(
+                            {
+                                "status": "ok",
+                                "job": f"{algo}{seed}",
+                                "algo": algo,
+                                "label": label,
+                                "alpha": 0.1,
+                                "seed": seed,
+                                "env": "Hopper-v4",
+                                "mass": m,
+                                "friction": fr,
+                                "perturbation": "none",
+                                "level": 0.0,
+                                "return_mean": base * fr / m + 10 * seed,
+                                "episodes": 10,
+                            }
+                        )
+    paths = plot_summary(tmp_path / "summary.csv", tmp_path)
+    names = sorted(p.name for p in paths)
+    assert names == ["heatmaps.png", "mass_curves.png"]
+    assert all(p.stat().st_size > 10_000 for p in paths)
+
+
+def test_write_summary_lists_incomplete_jobs(tmp_path):
+    job = tmp_path / "0_job" / ".hydra"
+    job.mkdir(parents=True)
+    (job / "overrides.yaml").write_text("- seed=0\n")
+    payload = write_summary(tmp_path)
+    assert payload["jobs"] == 1 and payload["failed_jobs"] == ["0_job"]
+    assert _summary(tmp_path)[0]["status"] == "incomplete"

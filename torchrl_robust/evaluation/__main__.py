@@ -1,0 +1,7 @@
+"""``python -m torchrl_robust.evaluation <sweep dir>``: rebuild a sweep's summary and plots."""
+
+import sys
+
+from torchrl_robust.evaluation.summary import main
+
+sys.exit(main())
