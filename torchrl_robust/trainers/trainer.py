@@ -40,7 +40,7 @@ from torchrl_robust.trainers.factories import (
 from torchrl_robust.trainers.metrics import MetricsLogger
 from torchrl_robust.trainers.schedule import UpdateSchedule
 
-__all__ = ["RunState", "train", "training_alpha"]
+__all__ = ["RunState", "Trainer", "train", "training_alpha"]
 
 
 @dataclass
@@ -113,7 +113,9 @@ class _StopFlag:
             signal.signal(sig, handler)
 
 
-class _Trainer:
+class Trainer:
+    """One run's envs, networks, losses, buffer and counters; :func:`train` drives it."""
+
     def __init__(self, cfg: Config, run_dir: Path) -> None:
         self.cfg, self.run_dir = cfg, run_dir
         self.device = resolve_device(cfg.device)
@@ -140,6 +142,8 @@ class _Trainer:
         )
         self.checkpoints = CheckpointManager(run_dir / "checkpoints")
         self.state = RunState(next_eval=cfg.train.eval_every, next_checkpoint=cfg.train.checkpoint_every)
+        self.log_acc: dict[str, list[float]] = {}
+        self.last_sample: TensorDictBase | None = None
 
     def _mixed_noise(self) -> float:
         exp = self.cfg.exploration
@@ -147,6 +151,7 @@ class _Trainer:
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:
+        """Everything a checkpoint holds (the replay buffer is saved beside it)."""
         norm = observation_norm(self.env)
         return {
             "run_state": self.state.__dict__.copy(),
@@ -161,6 +166,7 @@ class _Trainer:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restores a :meth:`state_dict`; the env starts a new episode."""
         self.state = RunState(**state["run_state"])
         self.agent.actor.load_state_dict(state["actor"])
         self.agent.critic.load_state_dict(state["critic"])
@@ -178,6 +184,7 @@ class _Trainer:
         self.env.set_seed(self.cfg.seed + self.state.frames)
 
     def save_checkpoint(self) -> Path:
+        """Writes an atomic checkpoint with the replay buffer; returns its folder."""
         return self.checkpoints.save(self.state_dict(), self.state.frames, self.buffer)
 
     # ------------------------------------------------------------------ update
@@ -233,6 +240,7 @@ class _Trainer:
 
     # ------------------------------------------------------------------ evaluation
     def run_evaluation(self) -> dict[str, float]:
+        """Nominal evaluation, and under the vertex attack at the configured α."""
         cfg = self.cfg
         nominal = evaluate(self.eval_env, self.agent.actor, episodes=cfg.train.eval_episodes)
         metrics = {"eval/return": float(np.mean(nominal)), "eval/return_std": float(np.std(nominal))}
@@ -253,6 +261,7 @@ class _Trainer:
 
     # ------------------------------------------------------------------ loop
     def timing(self) -> dict[str, float]:
+        """Seconds per 1,000 learning steps, frames per second, collection/update split."""
         s = self.state
         per_1k = 1000.0 * s.learn_time / s.learn_frames if s.learn_frames else float("nan")
         return {
@@ -262,59 +271,76 @@ class _Trainer:
             "time/update_s": s.update_time,
         }
 
-    def run(self, logger: MetricsLogger, stop: _StopFlag) -> str:
+    def step(self, data: TensorDictBase, collector, waited_since: float) -> bool:
+        """Stores one collected batch and runs the updates it pays for; returns whether it learned.
+
+        ``waited_since`` is when the loop started waiting for ``data``: the time up to
+        now counts as collection, the rest of this call as update time.
+        """
         cfg, s = self.cfg, self.state
-        policy = make_exploration_policy(cfg, self.agent)
-        collector = make_collector(cfg, self.env, policy, frames_done=s.frames, device=self.device)
+        collected = time.perf_counter()
+        batch_frames = data.numel()
+        s.frames += batch_frames
+        self.buffer.extend(data.reshape(-1))
+        done = data["next", "done"].squeeze(-1)
+        if done.any():
+            s.recent_returns.extend(data["next", "episode_reward"][done].squeeze(-1).tolist())
+            s.recent_returns = s.recent_returns[-10:]
+        learning = s.frames > cfg.train.init_random_frames and len(self.buffer) >= cfg.optim.batch_size
+        if learning:
+            s.update_carry += cfg.train.utd_ratio * batch_frames
+            n_updates, s.update_carry = int(s.update_carry), s.update_carry - int(s.update_carry)
+            for _ in range(n_updates):
+                self.last_sample = self.buffer.sample().to(self.device)
+                for k, v in self.update(self.last_sample).items():
+                    self.log_acc.setdefault(k, []).append(v.item())
+            collector.update_policy_weights_()
+        self._set_alpha(training_alpha(cfg, s.frames))
+        updated = time.perf_counter()
+        s.collect_time += collected - waited_since
+        s.update_time += updated - collected
+        s.train_time += updated - waited_since
+        if learning:
+            s.learn_frames += batch_frames
+            s.learn_time += updated - waited_since
+        return learning
+
+    def train_metrics(self) -> dict[str, float]:
+        """Averages of the update metrics since the last call, returns, α, counters, timing."""
+        cfg, s = self.cfg, self.state
+        metrics = {f"train/{k}": float(np.mean(v)) for k, v in self.log_acc.items()}
+        self.log_acc.clear()
+        if s.recent_returns:
+            metrics["train/episode_return"] = float(np.mean(s.recent_returns))
+        if self.last_sample is not None:
+            metrics["train/vertex_q_gap"] = self.vertex_q_gap(self.last_sample)
+        metrics["train/alpha"] = training_alpha(cfg, s.frames)
+        metrics["train/updates"] = s.updates
+        metrics.update(self.timing())
+        return metrics
+
+    def make_collector(self):
+        """The exploration policy's collector for the frames still to collect."""
+        policy = make_exploration_policy(self.cfg, self.agent)
+        return make_collector(self.cfg, self.env, policy, frames_done=self.state.frames, device=self.device)
+
+    def run(self, logger: MetricsLogger, stop: _StopFlag) -> str:
+        """Collects and learns until ``train.total_frames``; returns the status."""
+        cfg, s = self.cfg, self.state
+        collector = self.make_collector()
         pbar = tqdm(total=cfg.train.total_frames, initial=s.frames, unit="frames", disable=None)
         postfix: dict[str, float] = {}
-        log_acc: dict[str, list[float]] = {}
         status = "complete"
-        sample = None
         tick = time.perf_counter()
         try:
             for data in collector:
-                collected = time.perf_counter()
-                batch_frames = data.numel()
-                s.frames += batch_frames
-                self.buffer.extend(data.reshape(-1))
-                done = data["next", "done"].squeeze(-1)
-                if done.any():
-                    s.recent_returns.extend(data["next", "episode_reward"][done].squeeze(-1).tolist())
-                    s.recent_returns = s.recent_returns[-10:]
-                learning = (
-                    s.frames > cfg.train.init_random_frames and len(self.buffer) >= cfg.optim.batch_size
-                )
-                if learning:
-                    s.update_carry += cfg.train.utd_ratio * batch_frames
-                    n_updates, s.update_carry = int(s.update_carry), s.update_carry - int(s.update_carry)
-                    for _ in range(n_updates):
-                        sample = self.buffer.sample().to(self.device)
-                        for k, v in self.update(sample).items():
-                            log_acc.setdefault(k, []).append(v.item())
-                    collector.update_policy_weights_()
-                self._set_alpha(training_alpha(cfg, s.frames))
-                updated = time.perf_counter()
-                s.collect_time += collected - tick
-                s.update_time += updated - collected
-                s.train_time += updated - tick
-                if learning:
-                    s.learn_frames += batch_frames
-                    s.learn_time += updated - tick
-                pbar.update(batch_frames)
-
+                self.step(data, collector, tick)
+                pbar.update(data.numel())
                 if s.frames >= s.next_log or s.frames >= cfg.train.total_frames:
                     s.next_log = s.frames + cfg.train.log_every
-                    metrics = {f"train/{k}": float(np.mean(v)) for k, v in log_acc.items()}
-                    log_acc.clear()
-                    if s.recent_returns:
-                        metrics["train/episode_return"] = float(np.mean(s.recent_returns))
+                    metrics = self.train_metrics()
+                    if "train/episode_return" in metrics:
                         postfix["train"] = round(metrics["train/episode_return"], 1)
-                    if sample is not None:
-                        metrics["train/vertex_q_gap"] = self.vertex_q_gap(sample)
-                    metrics["train/alpha"] = training_alpha(cfg, s.frames)
-                    metrics["train/updates"] = s.updates
-                    metrics.update(self.timing())
                     logger.log(s.frames, metrics)
                 # the final evaluation happens after the loop, once
                 if cfg.train.eval_every and s.next_eval <= s.frames < cfg.train.total_frames:
@@ -382,7 +408,7 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
             )
     OmegaConf.save(OmegaConf.structured(cfg), saved_path)
     started, started_at = time.perf_counter(), time.time()
-    trainer = _Trainer(cfg, run_dir)
+    trainer = Trainer(cfg, run_dir)
     resumed = None
     loaded = checkpoints.load(trainer.buffer) if cfg.resume else None
     if loaded is not None:
