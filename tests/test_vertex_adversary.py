@@ -209,3 +209,30 @@ def test_custom_keys():
     )
     td = adv(TensorDict({"obs": torch.randn(3, N_OBS), "act": torch.zeros(3, 2)}, [3]))
     assert td["adv", "a"].shape == (3, 2)
+
+
+@pytest.mark.parametrize("n", [1, 3, 6])
+def test_factored_first_layer_equals_plain_forward(n, generator):
+    """The exact factored path and the plain batched forward choose the same vertices and values."""
+    spec = random_box(n, generator)
+    critic = make_critic(
+        N_OBS + 2, n, cells=(64, 32), activation=torch.nn.SiLU, keys=("action", "observation", "extra")
+    )
+    td = TensorDict(
+        {"observation": torch.randn(40, N_OBS), "extra": torch.randn(40, 2), "action": spec.rand((40,))}, [40]
+    )
+    fast = VertexAdversaryModule(critic, spec, 0.2, min_value_key="q", factored=True)
+    slow = VertexAdversaryModule(critic, spec, 0.2, min_value_key="q", factored=False)
+    assert fast.factored and not slow.factored
+    a, b = fast(td.clone()), slow(td.clone())
+    torch.testing.assert_close(a["adversary_action"], b["adversary_action"])
+    torch.testing.assert_close(a["q"], b["q"], rtol=1e-5, atol=1e-5)
+
+
+def test_factored_needs_an_mlp_critic():
+    critic = TensorDictModule(
+        lambda o, a: a.sum(-1, keepdim=True), ["observation", "action"], ["state_action_value"]
+    )
+    with pytest.raises(ValueError, match="factored=True needs"):
+        VertexAdversaryModule(critic, Bounded(-torch.ones(2), torch.ones(2)), factored=True)
+    assert not VertexAdversaryModule(critic, Bounded(-torch.ones(2), torch.ones(2))).factored

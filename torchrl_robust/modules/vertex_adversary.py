@@ -10,6 +10,7 @@ from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import TensorSpec
+from torchrl.modules import MLP
 
 from torchrl_robust._specs import bounded_action_spec
 from torchrl_robust.modules.mixing import check_alpha, mix_actions
@@ -75,6 +76,13 @@ class VertexAdversaryModule(TensorDictModuleBase):
         max_memory_mb: budget for the intermediate activations of one chunk of
             exhaustive search (default 256 MiB, estimated from the critic's
             ``nn.Linear`` widths).
+        factored: share the critic's state-dependent first-layer work across
+            vertices (exact: the first layer of ``W·[s; a]`` is ``W_s·s + W_a·a``, and
+            ``W_a·mix(a, v)`` splits into a per-state and a per-vertex term). ``None``
+            (default) uses it when the critic is a TorchRL ``MLP`` and there are at
+            least 64 vertices: measured on a 2-core CPU (400-300 critic, batch 128) it
+            is 1.3× slower at N=3 (the broadcast add costs more than the tiny
+            first-layer matmul it replaces) and 3-7% faster at N=6-8.
 
     Examples:
         >>> import torch
@@ -114,6 +122,7 @@ class VertexAdversaryModule(TensorDictModuleBase):
         max_vertices: int = 4096,
         auto_max_vertices: int = 256,
         max_memory_mb: float = 256.0,
+        factored: bool | None = None,
     ) -> None:
         super().__init__()
         spec = bounded_action_spec(action_spec, action_key)
@@ -145,6 +154,17 @@ class VertexAdversaryModule(TensorDictModuleBase):
             raise ValueError(f"max_memory_mb={max_memory_mb} must be positive.")
         self.max_memory_mb = float(max_memory_mb)
         self._bytes_per_pair = self._estimate_bytes_per_pair(critic)
+        can_factor = isinstance(getattr(critic, "module", None), MLP) and isinstance(
+            critic.module[0], nn.Linear
+        )
+        if factored and not can_factor:
+            raise ValueError(
+                "factored=True needs a critic whose module is a torchrl.modules.MLP reading its in_keys "
+                f"(got {type(getattr(critic, 'module', critic)).__name__}); use factored=None or False."
+            )
+        if factored is None:
+            factored = can_factor and 2 ** int(self.low.shape[-1]) >= 64
+        self.factored = bool(factored)
         self.alpha = alpha
         self.search = search
 
@@ -224,6 +244,18 @@ class VertexAdversaryModule(TensorDictModuleBase):
     # ------------------------------------------------------------------ search
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Writes ``adversary_action_key`` (and ``min_value_key``) into ``tensordict``."""
+        adversary, value = self.worst_vertex(tensordict)
+        tensordict.set(self.adversary_action_key, adversary)
+        if self.min_value_key is not None:
+            tensordict.set(self.min_value_key, value)
+        return tensordict
+
+    def worst_vertex(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """Returns the adversarial vertex (``batch + (N,)``) and the critic there (``batch + (1,)``).
+
+        The value is ``Q(s, mix(a, v*))`` as computed in the search, so a TD target can
+        use it without calling the critic again.
+        """
         missing = [k for k in self.in_keys if k not in tensordict.keys(True, True)]
         if missing:
             raise KeyError(
@@ -241,20 +273,49 @@ class VertexAdversaryModule(TensorDictModuleBase):
             adversary, value = self._exhaustive(obs, flat_action)
         else:
             adversary, value = self._sign(obs, flat_action)
-        tensordict.set(self.adversary_action_key, adversary.reshape(*batch_shape, self.action_dim))
-        if self.min_value_key is not None:
-            tensordict.set(self.min_value_key, value.reshape(*batch_shape, 1))
-        return tensordict
+        return adversary.reshape(*batch_shape, self.action_dim), value.reshape(*batch_shape, 1)
 
     def _critic_value(self, obs: TensorDictBase, action: torch.Tensor) -> torch.Tensor:
         td = obs.clone(False)
         td.set(self.action_key, action)
         return self.critic(td).get(self.value_key).squeeze(-1)
 
+    def _factored_evaluator(self, obs: TensorDictBase, action: torch.Tensor, vertices: torch.Tensor):
+        """``q(s0, s1, v0, v1)`` for a chunk, sharing the first layer's state term across vertices.
+
+        ``W·[x_1; …; a] + b = Σ W_i·x_i + (1-α)·W_a·a + b  +  α·W_a·v``: the first part
+        is computed once per state, the second once per vertex, and a broadcast add
+        replaces the first-layer matmul over all (state, vertex) pairs.
+        """
+        layers = list(self.critic.module)
+        first = layers[0]
+        weight, offset = first.weight, 0
+        state_term = first.bias if first.bias is not None else weight.new_zeros(weight.shape[0])
+        w_action = None
+        for key in self.critic.in_keys:
+            width = self.action_dim if key == self.action_key else obs.get(key).shape[-1]
+            w = weight[:, offset : offset + width]
+            offset += width
+            if key == self.action_key:
+                w_action = w
+            else:
+                state_term = state_term + obs.get(key) @ w.T
+        state_term = state_term + (1 - self._alpha) * (action @ w_action.T)
+        vertex_term = self._alpha * (vertices @ w_action.T)
+
+        def q(s0: int, s1: int, v0: int, v1: int) -> torch.Tensor:
+            x = state_term[s0:s1].unsqueeze(1) + vertex_term[v0:v1]
+            for layer in layers[1:]:
+                x = layer(x)
+            return x.squeeze(-1)
+
+        return q
+
     @torch.no_grad()
     def _exhaustive(self, obs: TensorDictBase, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         vertices = self.vertices().to(action)
         n_states, n_vertices = action.shape[0], vertices.shape[0]
+        factored = self._factored_evaluator(obs, action, vertices) if self.factored else None
         pairs = max(1, int(self.max_memory_mb * 2**20) // self._bytes_per_pair)
         state_chunk = min(n_states, pairs)
         vertex_chunk = max(1, min(n_vertices, pairs // state_chunk))
@@ -267,8 +328,11 @@ class VertexAdversaryModule(TensorDictModuleBase):
             chunk_best = None
             for v0 in range(0, n_vertices, vertex_chunk):
                 v1 = min(v0 + vertex_chunk, n_vertices)
-                mixed = mix_actions(a_c, vertices[v0:v1], self._alpha)
-                q = self._critic_value(obs_c.expand(s1 - s0, v1 - v0), mixed)
+                if factored is not None:
+                    q = factored(s0, s1, v0, v1)
+                else:
+                    mixed = mix_actions(a_c, vertices[v0:v1], self._alpha)
+                    q = self._critic_value(obs_c.expand(s1 - s0, v1 - v0), mixed)
                 q_min, idx = q.min(-1)
                 idx = idx + v0
                 if chunk_best is None:

@@ -283,12 +283,16 @@ class RobustDDPGLoss(DDPGLoss):
             )
             with self.target_actor_network_params.to_module(self.actor_network, preserve_module_state=False):
                 next_td = self.actor_network(next_td)
-            if self._alpha > 0:
-                next_adversary = self.adversary_action(next_td, target=True)
-            else:
-                next_adversary = next_td.get(keys.action)
             with self.target_value_network_params.to_module(self.value_network, preserve_module_state=False):
-                next_value = self._mixed_q(next_td, next_adversary)
+                if self._alpha > 0 and self.vertex_adversary is not None:
+                    # the search already evaluated Q' at the chosen vertex: no second critic call
+                    next_value = self.vertex_adversary.worst_vertex(next_td)[1].squeeze(-1)
+                else:
+                    if self._alpha > 0:
+                        next_adversary = self.adversary_action(next_td, target=True)
+                    else:
+                        next_adversary = next_td.get(keys.action)
+                    next_value = self._mixed_q(next_td, next_adversary)
         tensordict.set(("next", keys.state_action_value), next_value.unsqueeze(-1))
         target_value = self.value_estimator.value_estimate(tensordict).squeeze(-1)
 
