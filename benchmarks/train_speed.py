@@ -1,0 +1,166 @@
+"""Table-1-style training cost through the real trainer, interleaved rounds within one invocation.
+
+    python benchmarks/train_speed.py --env Hopper-v4 --frames-per-round 1000 --rounds 3
+
+Each case is a real ``Trainer`` (same networks, batch, optimisers and schedule as
+``run.py``) that first collects ``--warmup`` random frames, then the cases take
+turns: every round runs ``--frames-per-round`` learning frames (collection + one
+gradient step per frame) of each case in sequence, so machine noise hits all cases
+alike. A hand-written PyTorch DDPG loop with the same nets, batch and optimiser
+("floor") runs in the same rounds. Prints a table of seconds per 1,000 steps
+(median and range over rounds), ratios to AR-DDPG(1:1, extra) and to DDPG, and
+the update share; writes the same as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("WANDB_MODE", "disabled")
+os.environ.setdefault("RL_WARNINGS", "False")
+
+import torch
+from handwritten_ddpg import HandwrittenDDPG
+from hydra import compose, initialize_config_dir
+
+from torchrl_robust.config import register_configs
+from torchrl_robust.trainers.trainer import Trainer, _as_config
+
+ROOT = Path(__file__).resolve().parents[1]
+CASES = {
+    "ddpg": ["algo=ddpg"],
+    "ar_10_extra": ["algo=ar_ddpg", "algo.update_ratio=10", "algo.schedule=extra"],
+    "ar_1_extra": ["algo=ar_ddpg", "algo.update_ratio=1", "algo.schedule=extra"],
+    "ar_10_alternate": ["algo=ar_ddpg", "algo.update_ratio=10", "algo.schedule=alternate"],
+    "ar_1_alternate": ["algo=ar_ddpg", "algo.update_ratio=1", "algo.schedule=alternate"],
+    "ear": ["algo=ear_ddpg", "algo.search=exhaustive"],
+    "ear_sign": ["algo=ear_ddpg", "algo.search=sign"],
+}
+
+
+class TrainerCase:
+    """A real trainer advanced a few learning frames at a time."""
+
+    def __init__(self, overrides: list[str], args, workdir: Path) -> None:
+        register_configs()
+        with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+            cfg = compose(
+                "config",
+                overrides=[
+                    *overrides,
+                    f"env={args.env}",
+                    f"device={args.device}",
+                    f"threads={args.threads}",
+                    "logger=none",
+                    f"train.init_random_frames={args.warmup}",
+                    "train.total_frames=100000000",
+                    "train.eval_every=0",
+                    *args.override,
+                ],
+            )
+        self.trainer = Trainer(_as_config(cfg), workdir)
+        self.collector = self.trainer.make_collector()
+        self.batches = iter(self.collector)
+        self.advance(
+            args.warmup + self.trainer.cfg.train.frames_per_batch
+        )  # buffer filled, first updates run
+
+    def advance(self, frames: int) -> tuple[float, float]:
+        """Runs ``frames`` more frames; returns (seconds, update seconds) of the learning frames."""
+        s = self.trainer.state
+        t0, u0, f0 = s.learn_time, s.update_time, s.frames
+        while s.frames - f0 < frames:
+            tick = time.perf_counter()
+            self.trainer.step(next(self.batches), self.collector, tick)
+        return s.learn_time - t0, s.update_time - u0
+
+    def close(self) -> None:
+        self.collector.shutdown()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="Hopper-v4")
+    parser.add_argument("--frames-per-round", type=int, default=1000)
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--warmup", type=int, default=1000, help="random frames before timing")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--cases", default=",".join([*CASES, "floor"]))
+    parser.add_argument("--compile", action="store_true", help="torch.compile the hand-written update")
+    parser.add_argument("--override", action="append", default=[], help="extra Hydra override (repeatable)")
+    parser.add_argument("--out", type=Path, default=None, help="JSON output path")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    names = args.cases.split(",")
+    work = Path(tempfile.mkdtemp(prefix="train_speed_"))
+    cases = {}
+    for name in names:
+        if name == "floor":
+            cases[name] = HandwrittenDDPG(
+                args.env, device=args.device, compile=args.compile, warmup=args.warmup
+            )
+        else:
+            cases[name] = TrainerCase(CASES[name], args, work / name)
+    times = {n: [] for n in names}
+    update_share = {n: [] for n in names}
+    for _ in range(args.rounds):
+        for name in names:
+            seconds, update = cases[name].advance(args.frames_per_round)
+            times[name].append(1000 * seconds / args.frames_per_round)
+            update_share[name].append(update / seconds)
+    for case in cases.values():
+        case.close()
+    median = {n: statistics.median(v) for n, v in times.items()}
+    rows = []
+    for n in names:
+        rows.append(
+            {
+                "case": n,
+                "sec_per_1k_median": median[n],
+                "sec_per_1k_min": min(times[n]),
+                "sec_per_1k_max": max(times[n]),
+                "rounds": times[n],
+                "ratio_to_ar_1_extra": median[n] / median["ar_1_extra"] if "ar_1_extra" in median else None,
+                "ratio_to_ddpg": median[n] / median["ddpg"] if "ddpg" in median else None,
+                "update_share": statistics.median(update_share[n]),
+            }
+        )
+    meta = {
+        "env": args.env,
+        "device": args.device,
+        "threads": args.threads,
+        "frames_per_round": args.frames_per_round,
+        "rounds": args.rounds,
+        "machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus".strip(),
+        "torch": torch.__version__,
+        "cuda": torch.cuda.get_device_name() if args.device == "cuda" else None,
+        "overrides": args.override,
+    }
+    print(
+        f"{args.env} on {meta['device']} ({meta['machine']}, {args.threads} thread(s)), "
+        f"{args.rounds} rounds x {args.frames_per_round} frames"
+    )
+    print(f"{'case':18s} {'s/1k med':>9s} {'range':>15s} {'/AR1:1':>7s} {'/DDPG':>7s} {'update':>7s}")
+    for r in rows:
+        ar = f"{r['ratio_to_ar_1_extra']:.2f}" if r["ratio_to_ar_1_extra"] else "-"
+        dd = f"{r['ratio_to_ddpg']:.2f}" if r["ratio_to_ddpg"] else "-"
+        print(
+            f"{r['case']:18s} {r['sec_per_1k_median']:9.2f} "
+            f"{r['sec_per_1k_min']:7.2f}-{r['sec_per_1k_max']:<7.2f}"
+            f" {ar:>7s} {dd:>7s} {r['update_share']:7.0%}"
+        )
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
