@@ -28,10 +28,9 @@ os.environ.setdefault("RL_WARNINGS", "False")
 
 import torch
 from handwritten_ddpg import HandwrittenDDPG
-from hydra import compose, initialize_config_dir
 
-from torchrl_robust.config import register_configs
-from torchrl_robust.trainers.trainer import Trainer, _as_config
+from torchrl_robust.config import compose_config
+from torchrl_robust.trainers.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = {
@@ -49,28 +48,24 @@ class TrainerCase:
     """A real trainer advanced a few learning frames at a time."""
 
     def __init__(self, overrides: list[str], args, workdir: Path) -> None:
-        register_configs()
-        with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-            cfg = compose(
-                "config",
-                overrides=[
-                    *overrides,
-                    f"env={args.env}",
-                    f"device={args.device}",
-                    f"threads={args.threads}",
-                    "logger=none",
-                    f"train.init_random_frames={args.warmup}",
-                    "train.total_frames=100000000",
-                    "train.eval_every=0",
-                    *args.override,
-                ],
-            )
-        self.trainer = Trainer(_as_config(cfg), workdir)
+        cfg = compose_config(
+            [
+                *overrides,
+                f"env={args.env}",
+                f"device={args.device}",
+                f"threads={args.threads}",
+                "logger=none",
+                f"train.init_random_frames={args.warmup}",
+                "train.total_frames=100000000",
+                "train.eval_every=0",
+                *args.override,
+            ]
+        )
+        self.trainer = Trainer(cfg, workdir)
         self.collector = self.trainer.make_collector()
         self.batches = iter(self.collector)
-        self.advance(
-            args.warmup + self.trainer.cfg.train.frames_per_batch
-        )  # buffer filled, first updates run
+        # fill the buffer and run the first updates before any timing
+        self.advance(args.warmup + self.trainer.cfg.train.frames_per_batch)
 
     def advance(self, frames: int) -> tuple[float, float]:
         """Runs ``frames`` more frames; returns (seconds, update seconds) of the learning frames."""

@@ -8,35 +8,23 @@ import sys
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
 
-from torchrl_robust.config import register_configs
+from torchrl_robust.config import compose_config
 from torchrl_robust.evaluation import evaluate_grid, mean_ci, parse_perturbation, write_summary
 from torchrl_robust.evaluation.plots import plot_summary
+from torchrl_robust.evaluation.summary import SUMMARY_COLUMNS
 from torchrl_robust.trainers import train
 
 ROOT = Path(__file__).resolve().parents[1]
-register_configs()
 
 
 def _train_tiny(run_dir, algo="ear_ddpg", seed=0):
-    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(
-            "config",
-            overrides=[
-                f"algo={algo}",
-                f"seed={seed}",
-                "env=Hopper-v4",
-                "logger=csv",
-                "train.total_frames=600",
-                "train.init_random_frames=300",
-                "train.eval_every=0",
-                "train.eval_episodes=1",
-                "network.actor_cells=[16]",
-                "network.critic_cells=[16]",
-                "optim.batch_size=32",
-            ],
-        )
+    overrides = [
+        f"algo={algo}", f"seed={seed}", "env=Hopper-v4", "logger=csv", "train.total_frames=600",
+        "train.init_random_frames=300", "train.eval_every=0", "train.eval_episodes=1",
+        "network.actor_cells=[16]", "network.critic_cells=[16]", "optim.batch_size=32",
+    ]  # fmt: skip
+    cfg = compose_config(overrides)
     return train(cfg, run_dir)
 
 
@@ -152,26 +140,7 @@ def test_summary_cli_rebuilds(trained, tmp_path):
 
 def test_plots_from_a_summary_fixture(tmp_path):
     """A synthetic sweep: 3 algorithms × 2 seeds × 3 masses × 2 frictions."""
-    fields = [
-        "status",
-        "job",
-        "algo",
-        "label",
-        "alpha",
-        "seed",
-        "env",
-        "mass",
-        "friction",
-        "perturbation",
-        "level",
-        "return_mean",
-        "return_std",
-        "ci_low",
-        "ci_high",
-        "episodes",
-        "run_dir",
-        "error",
-    ]
+    fields = SUMMARY_COLUMNS
     with open(tmp_path / "summary.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=fields)
         w.writeheader()

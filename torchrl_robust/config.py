@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
@@ -33,6 +34,7 @@ __all__ = [
     "NetworkConfig",
     "OptimConfig",
     "TrainConfig",
+    "compose_config",
     "config_differences",
     "register_configs",
     "short_dirname",
@@ -288,6 +290,28 @@ def short_dirname(name: str, max_len: int = 96) -> str:
         return name
     digest = hashlib.sha1(name.encode()).hexdigest()[:10]
     return f"{name[: max_len - 11]}-{digest}"
+
+
+def compose_config(overrides: list[str] = (), config_dir: str | Path | None = None) -> Config:
+    """Composes ``conf/config.yaml`` with Hydra overrides into a typed :class:`Config` (no CLI, no chdir).
+
+    For notebooks, benchmarks and tests. ``config_dir`` defaults to the ``conf/``
+    folder of a source checkout.
+
+    Examples:
+        >>> cfg = compose_config(["algo=ar_ddpg", "algo.update_ratio=10"])
+        >>> cfg.algo.name, cfg.algo.update_ratio, cfg.env.name
+        ('ar_ddpg', 10, 'Hopper-v4')
+    """
+    from hydra import compose, initialize_config_dir
+
+    register_configs()
+    config_dir = Path(config_dir) if config_dir is not None else Path(__file__).resolve().parents[1] / "conf"
+    if not (config_dir / "config.yaml").exists():
+        raise FileNotFoundError(f"no config.yaml in {config_dir}: pass config_dir=<your conf folder>.")
+    with initialize_config_dir(config_dir=str(config_dir), version_base="1.3"):
+        cfg = compose("config", overrides=list(overrides))
+    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(Config), cfg))
 
 
 def register_configs() -> None:
