@@ -236,3 +236,35 @@ def test_factored_needs_an_mlp_critic():
     with pytest.raises(ValueError, match="factored=True needs"):
         VertexAdversaryModule(critic, Bounded(-torch.ones(2), torch.ones(2)), factored=True)
     assert not VertexAdversaryModule(critic, Bounded(-torch.ones(2), torch.ones(2))).factored
+
+
+@pytest.mark.parametrize("n", [1, 2, 4, 6])
+@pytest.mark.parametrize("alpha", [0.1, 0.9])
+def test_low_rank_relu_path_equals_brute_force(n, alpha, generator):
+    """The exact rank-N + flip-correction path on ReLU critics, against the itertools brute force."""
+    torch.manual_seed(10 + n)
+    spec = random_box(n, generator)
+    critic = make_critic(N_OBS, n, cells=(48, 24, 16), activation=torch.nn.ReLU)
+    adv = VertexAdversaryModule(
+        critic, spec, alpha=alpha, min_value_key="q", low_rank=True, max_memory_mb=0.01
+    )
+    assert adv.low_rank and adv.factored
+    obs, action = torch.randn(9, N_OBS), spec.rand((9,))
+    td = adv(TensorDict({"observation": obs, "action": action}, [9]))
+    expected, q = brute_force(critic, spec, alpha, obs, action)
+    torch.testing.assert_close(td["adversary_action"], expected)
+    torch.testing.assert_close(
+        td["q_min"].reshape(-1) if "q_min" in td else td["q"].reshape(-1), q, rtol=1e-5, atol=1e-5
+    )
+
+
+def test_low_rank_needs_a_relu_mlp():
+    critic = make_critic(N_OBS, 2, activation=torch.nn.SiLU)
+    with pytest.raises(ValueError, match="low_rank=True needs"):
+        VertexAdversaryModule(critic, Bounded(-torch.ones(2), torch.ones(2)), low_rank=True)
+    assert not VertexAdversaryModule(
+        make_critic(N_OBS, 6, activation=torch.nn.SiLU), Bounded(-torch.ones(6), torch.ones(6))
+    ).low_rank
+    assert VertexAdversaryModule(
+        make_critic(N_OBS, 6, activation=torch.nn.ReLU), Bounded(-torch.ones(6), torch.ones(6))
+    ).low_rank

@@ -83,6 +83,15 @@ class VertexAdversaryModule(TensorDictModuleBase):
             least 64 vertices: measured on a 2-core CPU (400-300 critic, batch 128) it
             is 1.3× slower at N=3 (the broadcast add costs more than the tiny
             first-layer matmul it replaces) and 3-7% faster at N=6-8.
+        low_rank: for a ReLU critic (``MLP`` whose first activation is ``nn.ReLU``),
+            evaluate the second layer for all vertices as a rank-N update plus an
+            exact correction on the few first-layer units whose sign can flip inside
+            the α-box (exact: units active for every vertex are linear in ``v``,
+            units inactive for every vertex are 0): about ``(N + F)/H1`` of the
+            second layer's FLOPs, F being the flip-prone units (40-70 of 400 here).
+            Measured (2-core CPU, 400-300 ReLU critic, batch 128): 0.3× the speed of
+            the plain search at N=3 (fixed costs dominate), 1.0× at N=6, 1.9× at N=8.
+            ``None`` (default): on when applicable and there are at least 128 vertices.
 
     Examples:
         >>> import torch
@@ -123,6 +132,7 @@ class VertexAdversaryModule(TensorDictModuleBase):
         auto_max_vertices: int = 256,
         max_memory_mb: float = 256.0,
         factored: bool | None = None,
+        low_rank: bool | None = None,
     ) -> None:
         super().__init__()
         spec = bounded_action_spec(action_spec, action_key)
@@ -164,7 +174,19 @@ class VertexAdversaryModule(TensorDictModuleBase):
             )
         if factored is None:
             factored = can_factor and 2 ** int(self.low.shape[-1]) >= 64
-        self.factored = bool(factored)
+        layers = list(critic.module) if can_factor else []
+        can_low_rank = (
+            len(layers) >= 3 and isinstance(layers[1], nn.ReLU) and isinstance(layers[2], nn.Linear)
+        )
+        if low_rank and not can_low_rank:
+            raise ValueError(
+                "low_rank=True needs a torchrl.modules.MLP critic whose first activation is nn.ReLU "
+                "(network.critic_activation=relu); use low_rank=None or False."
+            )
+        if low_rank is None:
+            low_rank = can_low_rank and 2 ** int(self.low.shape[-1]) >= 128
+        self.low_rank = bool(low_rank)
+        self.factored = bool(factored) or self.low_rank
         self.alpha = alpha
         self.search = search
 
@@ -302,10 +324,62 @@ class VertexAdversaryModule(TensorDictModuleBase):
                 state_term = state_term + obs.get(key) @ w.T
         state_term = state_term + (1 - self._alpha) * (action @ w_action.T)
         vertex_term = self._alpha * (vertices @ w_action.T)
+        if self.low_rank:
+            return self._low_rank_evaluator(layers, state_term, vertex_term, w_action, vertices)
 
         def q(s0: int, s1: int, v0: int, v1: int) -> torch.Tensor:
             x = state_term[s0:s1].unsqueeze(1) + vertex_term[v0:v1]
             for layer in layers[1:]:
+                x = layer(x)
+            return x.squeeze(-1)
+
+        return q
+
+    def _low_rank_evaluator(self, layers, state_term, vertex_term, w_action, vertices):
+        """Second layer of a ReLU critic for all vertices: rank-N term plus exact flip correction.
+
+        With ``z`` the first-layer state term and ``u_k = α·W_a·v_k``, unit ``j`` is
+        active for every vertex if ``z_j + min_k u_kj > 0`` and inactive for every
+        vertex if ``z_j + max_k u_kj <= 0``. With ``m`` the always-active mask,
+        ``W2·relu(z + u_k) = W2·(m⊙z) + α·[W2·(m⊙W_a)]·v_k + Σ_{j uncertain} W2[:, j]·relu(z_j + u_kj)``.
+        """
+        second, rest = layers[2], layers[3:]
+        w2 = second.weight
+        u_min, u_max = vertex_term.min(0).values, vertex_term.max(0).values
+        cache: dict[str, object] = {}
+
+        def prepare(s0: int, s1: int) -> None:
+            z = state_term[s0:s1]
+            active = z + u_min > 0
+            uncertain = ~active & (z + u_max > 0)
+            m = active.to(z.dtype)
+            base = (m * z) @ w2.T
+            if second.bias is not None:
+                base = base + second.bias
+            # right-hand factors of one batched product: the rank-N slope W2·(m ⊙ W_a), shape
+            # (b, N, H2), stacked with the W2 columns of the units that may flip, (b, F, H2)
+            factors = [torch.matmul(w2, m.unsqueeze(-1) * w_action).transpose(1, 2)]
+            n_flip = int(uncertain.sum(-1).max()) if uncertain.any() else 0
+            flips = None
+            if n_flip:
+                order = torch.argsort(uncertain.to(torch.int8), dim=-1, descending=True, stable=True)
+                idx = order[:, :n_flip]
+                valid = uncertain.gather(1, idx).to(z.dtype)
+                flips = (idx, valid, z.gather(1, idx))
+                factors.append(w2.T[idx])
+            cache.update(key=(s0, s1), base=base.unsqueeze(1), factors=torch.cat(factors, 1), flips=flips)
+
+        def q(s0: int, s1: int, v0: int, v1: int) -> torch.Tensor:
+            if cache.get("key") != (s0, s1):
+                prepare(s0, s1)
+            factors = cache["factors"]
+            steps = (self._alpha * vertices[v0:v1]).expand(factors.shape[0], -1, -1)  # (b, k, N)
+            if cache["flips"] is not None:
+                idx, valid, z_f = cache["flips"]
+                u_f = vertex_term[v0:v1][:, idx].permute(1, 0, 2)  # (b, k, F)
+                steps = torch.cat([steps, torch.relu(z_f.unsqueeze(1) + u_f) * valid.unsqueeze(1)], -1)
+            x = torch.baddbmm(cache["base"], steps, factors)  # one pass writes (b, k, H2)
+            for layer in rest:
                 x = layer(x)
             return x.squeeze(-1)
 
