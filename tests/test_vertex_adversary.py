@@ -265,6 +265,7 @@ def test_low_rank_needs_a_relu_mlp():
     assert not VertexAdversaryModule(
         make_critic(N_OBS, 6, activation=torch.nn.SiLU), Bounded(-torch.ones(6), torch.ones(6))
     ).low_rank
-    assert VertexAdversaryModule(
-        make_critic(N_OBS, 6, activation=torch.nn.ReLU), Bounded(-torch.ones(6), torch.ones(6))
-    ).low_rank
+    # auto: on for a ReLU critic from 128 vertices
+    relu = {n: make_critic(N_OBS, n, activation=torch.nn.ReLU) for n in (6, 8)}
+    assert not VertexAdversaryModule(relu[6], Bounded(-torch.ones(6), torch.ones(6))).low_rank
+    assert VertexAdversaryModule(relu[8], Bounded(-torch.ones(8), torch.ones(8))).low_rank
