@@ -14,13 +14,17 @@ device: cpu
 hydra:
   run:
     # Same command -> same folder -> rerunning it resumes from the last checkpoint.
-    dir: outputs/runs/${env.name}/${algo.name}/${trr_dirname:${hydra:job.override_dirname}}
+    # Evaluation jobs (checkpoint=...) go under outputs/eval/, never into a training run's folder.
+    dir: ${trr_run_dir:${oc.select:checkpoint,null},${env.name},${algo.name},${hydra:job.override_dirname}}
   sweep:
     dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra:job.num}_${trr_dirname:${hydra:job.override_dirname}}
   job:
     config:
       override_dirname:
+        # no '=' or ',' in folder names: they can then be passed back as checkpoint=<dir> unquoted
+        kv_sep: "-"
+        item_sep: "__"
         exclude_keys: [resume, device, threads, logger, logger.mode, hydra.launcher.n_jobs, checkpoint, sweep]
   callbacks:
     # summary.csv / summary.json / plots at the sweep root when a multirun ends (failed jobs listed)

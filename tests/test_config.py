@@ -80,6 +80,19 @@ def test_compose_errors(override, match):
         (["algo.search=grid"], "algo.search='grid' is not one of"),
         (["train.total_frames=1001"], "not a multiple of train.frames_per_batch"),
         (["exploration.noise=ou"], "exploration.noise='ou' with exploration.target='mixed'"),
+        (["optim.buffer_size=10"], "optim.buffer_size=10 is smaller than optim.batch_size"),
+        (["train.total_frames=10000", "train.init_random_frames=10000"], "the run would never learn"),
+        (["optim.actor_lr=0"], "optim.actor_lr=0.0 must be positive"),
+        (["env.reward_scale=0"], "env.reward_scale=0.0 must be positive"),
+        (
+            ["algo.alpha_curriculum=true", "algo.curriculum_every=0"],
+            "must be positive with algo.alpha_curriculum",
+        ),
+        (["algo.max_vertices=0"], "algo.max_vertices=0 must be >= 1"),
+        (["grid.episodes=0"], "grid.episodes=0 must be >= 1"),
+        (["grid.masses=[]"], "grid.masses=\\[\\] must be a non-empty list"),
+        (["grid.perturbations=[worst:0.1]"], "kind 'worst'"),
+        (["env.mass_scale=0"], "env.mass_scale=0.0 must be a positive factor"),
     ],
 )
 def test_validation_errors(overrides, match):

@@ -314,11 +314,50 @@ def compose_config(overrides: list[str] = (), config_dir: str | Path | None = No
     return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(Config), cfg))
 
 
+def _validate_grid(grid: GridConfig) -> None:
+    from torchrl_robust.evaluation.grid import parse_perturbation
+
+    for key in ("episodes", "workers"):
+        if getattr(grid, key) < 1:
+            raise ValueError(f"grid.{key}={getattr(grid, key)} must be >= 1.")
+    for key in ("masses", "frictions"):
+        values = list(getattr(grid, key))
+        if not values or any(not v > 0 for v in values):
+            raise ValueError(
+                f"grid.{key}={values} must be a non-empty list of positive factors (1.0 = nominal)."
+            )
+    if not list(grid.perturbations):
+        raise ValueError("grid.perturbations must not be empty (use [none] for the protagonist alone).")
+    for p in grid.perturbations:
+        parse_perturbation(p)
+
+
 def register_configs() -> None:
     """Registers the schema as ``base_config`` in Hydra's ConfigStore, and the ``trr_dirname`` resolver."""
     ConfigStore.instance().store(name="base_config", node=Config)
     if not OmegaConf.has_resolver("trr_dirname"):
         OmegaConf.register_new_resolver("trr_dirname", short_dirname)
+    if not OmegaConf.has_resolver("trr_run_dir"):
+        OmegaConf.register_new_resolver("trr_run_dir", run_dir_name)
+
+
+def run_dir_name(checkpoint: str | None, env: str, algo: str, overrides: str) -> str:
+    """The default ``hydra.run.dir``: a training run's folder, or an evaluation's next to none of them.
+
+    Training: ``outputs/runs/<env>/<algo>/<overrides>`` (the same command resumes).
+    Evaluation (``checkpoint`` set): ``outputs/eval/<checkpoint folder name>-<hash of its path>/<overrides>``,
+    so it never writes into a training run's folder.
+
+    Examples:
+        >>> run_dir_name(None, "Hopper-v4", "ddpg", "seed-1")
+        'outputs/runs/Hopper-v4/ddpg/seed-1'
+        >>> run_dir_name("outputs/runs/Hopper-v4/ddpg/seed-1", "Hopper-v4", "ear_ddpg", "")[:30]
+        'outputs/eval/seed-1-'
+    """
+    if checkpoint:
+        digest = hashlib.sha1(str(Path(checkpoint).resolve()).encode()).hexdigest()[:8]
+        return f"outputs/eval/{short_dirname(Path(checkpoint).name, 48)}-{digest}/{short_dirname(overrides)}"
+    return f"outputs/runs/{env}/{algo}/{short_dirname(overrides)}"
 
 
 # Keys that may change between a run and its resume: they do not change what is trained.
@@ -403,6 +442,33 @@ def validate_config(cfg: Config) -> None:
             f"train.total_frames={cfg.train.total_frames} is not a multiple of train.frames_per_batch="
             f"{cfg.train.frames_per_batch}: the collector would overshoot; round it."
         )
+    if cfg.optim.buffer_size < cfg.optim.batch_size:
+        raise ValueError(
+            f"optim.buffer_size={cfg.optim.buffer_size} is smaller than optim.batch_size="
+            f"{cfg.optim.batch_size}: no batch could ever be sampled."
+        )
+    if cfg.train.init_random_frames >= cfg.train.total_frames:
+        raise ValueError(
+            f"train.init_random_frames={cfg.train.init_random_frames} >= train.total_frames="
+            f"{cfg.train.total_frames}: the run would never learn; lower it or raise the budget."
+        )
+    for key in ("actor_lr", "critic_lr", "adversary_lr"):
+        if not getattr(cfg.optim, key) > 0:
+            raise ValueError(f"optim.{key}={getattr(cfg.optim, key)} must be positive.")
+    if cfg.optim.critic_weight_decay < 0:
+        raise ValueError(f"optim.critic_weight_decay={cfg.optim.critic_weight_decay} must be >= 0.")
+    if not cfg.env.reward_scale > 0:
+        raise ValueError(f"env.reward_scale={cfg.env.reward_scale} must be positive (1.0 = unscaled).")
+    if cfg.env.max_episode_steps is not None and cfg.env.max_episode_steps < 1:
+        raise ValueError(f"env.max_episode_steps={cfg.env.max_episode_steps} must be >= 1 (or null).")
+    if cfg.algo.max_vertices < 1:
+        raise ValueError(f"algo.max_vertices={cfg.algo.max_vertices} must be >= 1.")
+    if cfg.algo.alpha_curriculum and not (cfg.algo.curriculum_step > 0 and cfg.algo.curriculum_every > 0):
+        raise ValueError(
+            f"algo.curriculum_step={cfg.algo.curriculum_step} and algo.curriculum_every="
+            f"{cfg.algo.curriculum_every} must be positive with algo.alpha_curriculum=true."
+        )
+    _validate_grid(cfg.grid)
     for key in ("init_random_frames", "eval_every"):
         if getattr(cfg.train, key) < 0:
             raise ValueError(f"train.{key}={getattr(cfg.train, key)} must be >= 0.")

@@ -14,6 +14,8 @@ from torchrl_robust.modules.mixing import check_alpha, mix_actions
 
 __all__ = ["ActionMixTransform"]
 
+_NOISE_FREE = (ExplorationType.DETERMINISTIC, ExplorationType.MEAN, ExplorationType.MODE)
+
 
 class ActionMixTransform(Transform):
     """Executes ``(1-α)·action + α·adversary_action`` in the wrapped env (the NR-MDP).
@@ -44,9 +46,12 @@ class ActionMixTransform(Transform):
     Keyword Args:
         noise_std: standard deviation of Gaussian exploration noise added to the
             mixed action (then clipped to the box), as the EAR-DDPG author does.
-            Applied only while the exploration type is ``RANDOM`` (what collectors
-            use); rollouts under ``DETERMINISTIC``/``MEAN`` exploration run noise-free.
-            The recorded executed action includes the noise. Defaults to ``0``.
+            The recorded executed action includes the noise. Applied while
+            ``transform.explore`` is ``True`` (the default) unless the exploration type
+            is ``DETERMINISTIC``, ``MEAN`` or ``MODE``. Worker processes of a
+            ``ParallelEnv`` do not see the parent's exploration type, so set
+            ``explore = False`` (or ``noise_std = 0``) on an evaluation env rather than
+            relying on it. Defaults to ``0``.
         action_key: the protagonist's action key, also the base env's action key.
         adversary_action_key: the adversary's action key, added to the action spec.
         executed_action_key: the observation key recording what the base env ran.
@@ -86,6 +91,7 @@ class ActionMixTransform(Transform):
         if noise_std < 0:
             raise ValueError(f"noise_std={noise_std} must be >= 0.")
         self.noise_std = float(noise_std)
+        self.explore = True
         self._box = None
         self.alpha = alpha
 
@@ -111,7 +117,7 @@ class ActionMixTransform(Transform):
                 )
             adversary = action  # alpha == 0: the protagonist acts alone
         executed = mix_actions(action, adversary, self._alpha)
-        if self.noise_std > 0 and exploration_type() == ExplorationType.RANDOM:
+        if self.noise_std > 0 and self.explore and exploration_type() not in _NOISE_FREE:
             if self._box is None:
                 spec = self._base_action_spec()
                 self._box = (spec.space.low, spec.space.high)

@@ -21,6 +21,7 @@ Perturbation kinds:
 from __future__ import annotations
 
 import itertools
+import json
 import multiprocessing as mp
 import time
 from collections.abc import Sequence
@@ -35,6 +36,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_robust.envs.mujoco_params import set_mujoco_scales
 from torchrl_robust.evaluation.stats import mean_ci
+from torchrl_robust.trainers.checkpoint import CheckpointManager
 
 __all__ = ["PERTURBATION_KINDS", "Cell", "evaluate_grid", "load_run", "parse_perturbation"]
 
@@ -103,12 +105,12 @@ def load_run(run_dir: str | Path, *, perturbable: bool = True):
     """Rebuilds a finished run's env (with a ``MujocoPerturbation``) and networks from its last checkpoint.
 
     Returns:
-        ``(cfg, env, agent)``.
+        ``(cfg, env, agent)``; ``agent.frames`` is the checkpoint's frame count and
+        ``agent.complete`` whether the run finished (``result.json`` with status complete).
     """
     from omegaconf import OmegaConf
 
     from torchrl_robust.config import Config
-    from torchrl_robust.trainers.checkpoint import CheckpointManager
     from torchrl_robust.trainers.factories import make_agent, make_env, observation_norm
 
     run_dir = Path(run_dir)
@@ -128,6 +130,9 @@ def load_run(run_dir: str | Path, *, perturbable: bool = True):
     agent = make_agent(cfg, env, torch.device("cpu"))
     agent.actor.load_state_dict(state["actor"])
     agent.critic.load_state_dict(state["critic"])
+    agent.frames = int(state["run_state"]["frames"])
+    result = run_dir / "result.json"
+    agent.complete = result.exists() and json.loads(result.read_text()).get("status") == "complete"
     return cfg, env, agent
 
 
@@ -219,7 +224,9 @@ def evaluate_grid(
             ci_high=stats["ci_high"],
             episodes=stats["n"],
         )
+    state = CheckpointManager(run_dir / "checkpoints").load()[0]["run_state"]
     result_path = run_dir / "result.json"
+    complete = result_path.exists() and json.loads(result_path.read_text()).get("status") == "complete"
     run_info = {
         "run_dir": str(run_dir),
         "algo": cfg.algo.name,
@@ -227,12 +234,11 @@ def evaluate_grid(
         "seed": int(cfg.seed),
         "env": cfg.env.name,
         "update_ratio": int(cfg.algo.update_ratio) if cfg.algo.name == "ar_ddpg" else None,
-        "frames": None,
+        "schedule": cfg.algo.schedule if cfg.algo.name == "ar_ddpg" else None,
+        "search": cfg.algo.search if cfg.algo.name == "ear_ddpg" else None,
+        "frames": int(state["frames"]),  # of the checkpoint evaluated
+        "complete": complete,  # False: an interrupted run's last checkpoint
     }
-    if result_path.exists():
-        import json
-
-        run_info["frames"] = json.loads(result_path.read_text()).get("frames")
     return {
         "run": run_info,
         "rows": rows,

@@ -44,10 +44,16 @@ SUMMARY_COLUMNS = [
 ]
 
 
-def algo_label(algo: str, update_ratio: int | None = None) -> str:
-    """A display name: ``"AR-DDPG (10:1)"``, ``"EAR-DDPG"``, ``"DDPG"``."""
+def algo_label(algo: str, update_ratio: int | None = None, schedule: str | None = None) -> str:
+    """A display name: ``"AR-DDPG (10:1)"``, ``"AR-DDPG (1:1, alternate)"``, ``"EAR-DDPG"``, ``"DDPG"``.
+
+    The default schedule (``extra``) is left out; ``alternate`` is named, so the two are
+    never pooled.
+    """
     if algo == "ar_ddpg":
-        return f"AR-DDPG ({update_ratio}:1)" if update_ratio else "AR-DDPG"
+        ratio = f"{update_ratio}:1" if update_ratio else ""
+        parts = [p for p in (ratio, "alternate" if schedule == "alternate" else "") if p]
+        return f"AR-DDPG ({', '.join(parts)})" if parts else "AR-DDPG"
     return {"ear_ddpg": "EAR-DDPG", "ddpg": "DDPG"}.get(algo, algo)
 
 
@@ -68,7 +74,7 @@ def _rows_of_job(job: Path) -> list[dict[str, Any]]:
                         **base,
                         "status": "ok",
                         "algo": info["algo"],
-                        "label": algo_label(info["algo"], info.get("update_ratio")),
+                        "label": algo_label(info["algo"], info.get("update_ratio"), info.get("schedule")),
                         "alpha": info["alpha"],
                         "seed": info["seed"],
                         "env": info["env"],
@@ -93,7 +99,7 @@ def _rows_of_job(job: Path) -> list[dict[str, Any]]:
                 **base,
                 "status": "ok" if r.get("status") == "complete" else r.get("status"),
                 "algo": r["algo"],
-                "label": algo_label(r["algo"], r.get("update_ratio")),
+                "label": algo_label(r["algo"], r.get("update_ratio"), r.get("schedule")),
                 "alpha": r["alpha"],
                 "seed": r["seed"],
                 "env": r["env"],

@@ -28,8 +28,13 @@ def check_alpha(alpha: float | torch.Tensor, name: str = "alpha") -> float | tor
             ...
         ValueError: alpha=1.5 is outside [0, 1]: ...
     """
-    value = float(alpha) if isinstance(alpha, (Real, torch.Tensor)) else alpha
-    if not isinstance(value, float) or math.isnan(value) or not 0.0 <= value <= 1.0:
+    if isinstance(alpha, torch.Tensor) and alpha.numel() == 1:
+        value = float(alpha)
+    elif isinstance(alpha, Real) and not isinstance(alpha, bool):
+        value = float(alpha)
+    else:
+        value = None
+    if value is None or math.isnan(value) or not 0.0 <= value <= 1.0:
         raise ValueError(
             f"{name}={alpha!r} is outside [0, 1]: the NR-MDP executes (1-{name})·action + "
             f"{name}·adversary_action, so pass a number between 0 (no adversary) and 1 "

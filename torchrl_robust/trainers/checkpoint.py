@@ -75,26 +75,30 @@ class CheckpointManager:
         """Writes ``state`` (and the replay buffer) atomically; returns the checkpoint folder."""
         self.root.mkdir(parents=True, exist_ok=True)
         name = f"checkpoint-{frames:012d}"
+        revision = 0
+        while (self.root / name).exists():  # same frame count saved again (resume, signal): new name
+            revision += 1
+            name = f"checkpoint-{frames:012d}-r{revision}"
         final, tmp = self.root / name, self.root / f".{name}.tmp"
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
         torch.save(state, tmp / "state.pt")
         if buffer is not None:
             buffer.dumps(tmp / "buffer")
-        if final.exists():  # same frame count saved twice (e.g. signal right after a periodic save)
-            shutil.rmtree(final)
         os.replace(tmp, final)
         pointer_tmp = self.root / ".latest.tmp"
         pointer_tmp.write_text(name)
         os.replace(pointer_tmp, self.root / "latest")
-        self._prune(keep_name=name)
+        self._prune(keep_name=name)  # only once `latest` points at the new, complete folder
         return final
 
     def _prune(self, keep_name: str) -> None:
-        done = sorted(p for p in self.root.glob("checkpoint-*") if p.is_dir())
-        for path in done[: -self.keep]:
-            if path.name != keep_name:
-                shutil.rmtree(path, ignore_errors=True)
+        done = sorted(
+            (p for p in self.root.glob("checkpoint-*") if p.is_dir()), key=lambda p: p.stat().st_mtime
+        )
+        others = [p for p in done if p.name != keep_name]
+        for path in others[: max(0, len(others) - (self.keep - 1))]:
+            shutil.rmtree(path, ignore_errors=True)
 
     def load(self, buffer: ReplayBuffer | None = None) -> tuple[dict[str, Any], Path] | None:
         """Loads the latest checkpoint (filling ``buffer``); ``None`` when there is none."""

@@ -20,13 +20,15 @@ def evaluate(
     episodes: int,
     alpha: float = 0.0,
     adversary: TensorDictModuleBase | None = None,
-    max_steps: int = 1000,
+    max_steps: int = 1_000_000,
 ) -> list[float]:
     """Returns the undiscounted return of each of ``episodes`` deterministic episodes.
 
     The env's ``ActionMixTransform`` is set to ``alpha`` for the evaluation and
     restored afterwards; with ``adversary`` the policy is ``actor`` then
     ``adversary`` (e.g. a ``VertexAdversaryModule``: the worst-case vertex attack).
+    Episodes end with the env's own termination or time limit; ``max_steps`` is only
+    a guard against envs without one.
     """
     transform = mix_transform(env)
     previous = transform.alpha

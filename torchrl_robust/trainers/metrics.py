@@ -25,7 +25,8 @@ class MetricsLogger:
         config: the resolved config, stored with the wandb run.
         project: wandb project name.
         mode: wandb mode; ``None`` takes ``WANDB_MODE`` or falls back to ``"offline"``.
-        resume_step: the frame count a resumed run restarts from.
+        resume_step: the frame count the run (re)starts from: rows after it, left by an
+            interrupted attempt, are dropped (``0`` drops them all; ``None`` keeps the file).
     """
 
     def __init__(

@@ -144,6 +144,7 @@ class Trainer:
         self.state = RunState(next_eval=cfg.train.eval_every, next_checkpoint=cfg.train.checkpoint_every)
         self.log_acc: dict[str, list[float]] = {}
         self.last_sample: TensorDictBase | None = None
+        self._set_alpha(training_alpha(cfg, 0))  # env and losses agree from the first frame
 
     def _mixed_noise(self) -> float:
         exp = self.cfg.exploration
@@ -182,6 +183,7 @@ class Trainer:
         set_rng_state(state["rng"])
         # a resumed run starts new episodes: reseed so it does not replay the first ones
         self.env.set_seed(self.cfg.seed + self.state.frames)
+        self._set_alpha(training_alpha(self.cfg, self.state.frames))  # the curriculum's α at this frame
 
     def save_checkpoint(self) -> Path:
         """Writes an atomic checkpoint with the replay buffer; returns its folder."""
@@ -426,7 +428,7 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
         config=OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True),
         project=cfg.logger.project,
         mode=cfg.logger.mode,
-        resume_step=resumed_from,
+        resume_step=resumed_from or 0,  # rows past the restart point (or all, without a checkpoint) go
         name=f"{cfg.algo.name}-{cfg.env.name}-a{cfg.alpha}-s{cfg.seed}",
     )
     try:
