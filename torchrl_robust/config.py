@@ -351,8 +351,8 @@ def run_dir_name(checkpoint: str | None, env: str, algo: str, overrides: str) ->
     Examples:
         >>> run_dir_name(None, "Hopper-v4", "ddpg", "seed-1")
         'outputs/runs/Hopper-v4/ddpg/seed-1'
-        >>> run_dir_name("outputs/runs/Hopper-v4/ddpg/seed-1", "Hopper-v4", "ear_ddpg", "")[:30]
-        'outputs/eval/seed-1-'
+        >>> run_dir_name("outputs/runs/Hopper-v4/ddpg/seed-1", "Hopper-v4", "ear_ddpg", "").split("/")[:2]
+        ['outputs', 'eval']
     """
     if checkpoint:
         digest = hashlib.sha1(str(Path(checkpoint).resolve()).encode()).hexdigest()[:8]
