@@ -66,7 +66,7 @@ def plot_heatmaps(rows: list[dict], out: str | Path) -> Path | None:
     fig, axes = plt.subplots(
         1,
         len(labels),
-        figsize=(1 + 0.55 * len(masses) * len(labels), 1.5 + 0.5 * len(frictions)),
+        figsize=(1.5 + max(3.2, 0.55 * len(masses)) * len(labels), 1.5 + max(2.0, 0.5 * len(frictions))),
         squeeze=False,
     )
     image = None
@@ -76,7 +76,8 @@ def plot_heatmaps(rows: list[dict], out: str | Path) -> Path | None:
         ax.set_xticks(range(len(masses)), [f"{m:g}" for m in masses], fontsize=7)
         ax.set_yticks(range(len(frictions)), [f"{f:g}" for f in frictions], fontsize=7)
         ax.set_xlabel("body mass ×")
-        ax.set_ylabel("friction ×")
+        if ax is axes[0][0]:  # one y label for the row of panels
+            ax.set_ylabel("friction ×")
         seeds = max((len(v) for v in _cell_means(rows, label).values()), default=0)
         ax.set_title(f"{label} ({seeds} seed{'s' if seeds != 1 else ''})", fontsize=9)
         for i in range(grid.shape[0]):
