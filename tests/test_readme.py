@@ -1,4 +1,9 @@
+import json
+import os
 import re
+import shlex
+import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -25,3 +30,65 @@ def test_constraints_pin_cpu_torch():
     assert pins["torch"] == "2.13.0"
     for package in ("torchrl", "tensordict", "gymnasium", "mujoco", "hydra-core", "wandb"):
         assert package in pins, package
+
+
+def _python_blocks():
+    text = (ROOT / "README.md").read_text()
+    return re.findall(r"```python\n(.*?)```", text, re.S)
+
+
+def test_readme_python_blocks_run(tmp_path, monkeypatch):
+    """The component examples run top to bottom in one namespace, as a reader would paste them."""
+    monkeypatch.chdir(tmp_path)
+    blocks = _python_blocks()
+    assert len(blocks) >= 4
+    namespace: dict = {}
+    for block in blocks:
+        exec(compile(block, "README.md", "exec"), namespace)
+
+
+def _table_commands(prefix):
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("## Commands") : text.index("### Robustness evaluation")]
+    return [c for c in re.findall(r"`([^`]+)`", section) if c.startswith(prefix)]
+
+
+def test_every_run_py_command_in_the_readme_composes(tmp_path):
+    """Each `python run.py ...` of the command table composes (launchers, presets) and validates."""
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_robust.config import register_configs, validate_config
+    from torchrl_robust.trainers.trainer import _as_config
+
+    register_configs()
+    commands = _table_commands("python run.py")
+    assert len(commands) >= 12
+    for command in commands:
+        args = shlex.split(re.sub(r"<[^>]+>", str(tmp_path), command))[2:]
+        overrides = [a for a in args if a != "-m"]
+        # a multirun's comma lists: compose the first value of each
+        overrides = [o.split(",")[0] if "=" in o and not o.startswith("hydra") else o for o in overrides]
+        with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+            cfg = compose("config", overrides=overrides, return_hydra_config=True)
+        validate_config(_as_config({k: v for k, v in cfg.items() if k != "hydra"}))
+
+
+def test_benchmark_commands_run(tmp_path):
+    """The README's benchmark scripts, with tiny budgets."""
+    assert len(_table_commands("python benchmarks/")) == 2
+    env = {**os.environ, "WANDB_MODE": "disabled"}
+    out = tmp_path / "speed.json"
+    cases = "ddpg,ar_1_extra,ear,floor"
+    cmd = [sys.executable, "benchmarks/train_speed.py", "--env", "Pendulum-v1", "--frames-per-round", "50",
+           "--rounds", "1", "--warmup", "100", "--cases", cases, "--out", str(out)]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = {r["case"]: r for r in json.loads(out.read_text())["rows"]}
+    assert (
+        set(rows) == {"ddpg", "ar_1_extra", "ear", "floor"} and rows["ar_1_extra"]["ratio_to_ar_1_extra"] == 1
+    )
+    out = tmp_path / "vertex.json"
+    cmd = [sys.executable, "benchmarks/vertex_search.py", "--dims", "3", "--batches", "4", "--out", str(out)]
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert {r["search"] for r in json.loads(out.read_text())} == {"exhaustive", "sign"}
