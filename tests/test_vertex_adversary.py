@@ -269,3 +269,19 @@ def test_low_rank_needs_a_relu_mlp():
     relu = {n: make_critic(N_OBS, n, activation=torch.nn.ReLU) for n in (6, 8)}
     assert not VertexAdversaryModule(relu[6], Bounded(-torch.ones(6), torch.ones(6))).low_rank
     assert VertexAdversaryModule(relu[8], Bounded(-torch.ones(8), torch.ones(8))).low_rank
+
+
+def test_bf16_screening_with_every_vertex_rechecked_is_exact(generator):
+    spec = random_box(3, generator)
+    critic = make_critic(N_OBS, 3, cells=(64, 64))
+    td = TensorDict({"observation": torch.randn(33, N_OBS), "action": spec.rand((33,))}, [33])
+    exact = VertexAdversaryModule(critic, spec, 0.3, min_value_key="q")(td.clone())
+    screened = VertexAdversaryModule(critic, spec, 0.3, min_value_key="q", screen="bf16", screen_top_k=8)(
+        td.clone()
+    )
+    torch.testing.assert_close(screened["adversary_action"], exact["adversary_action"])
+    torch.testing.assert_close(screened["q"], exact["q"])
+    approx = VertexAdversaryModule(critic, spec, 0.3, screen="bf16")(td.clone())["adversary_action"]
+    assert approx.shape == (33, 3) and ((approx == spec.space.low) | (approx == spec.space.high)).all()
+    with pytest.raises(ValueError, match="screen='fp8'"):
+        VertexAdversaryModule(critic, spec, screen="fp8")

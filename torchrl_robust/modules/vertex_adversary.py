@@ -92,6 +92,12 @@ class VertexAdversaryModule(TensorDictModuleBase):
             Measured (2-core CPU, 400-300 ReLU critic, batch 128): 0.3× the speed of
             the plain search at N=3 (fixed costs dominate), 1.0× at N=6, 1.9× at N=8.
             ``None`` (default): on when applicable and there are at least 128 vertices.
+        screen: ``"bf16"`` screens all vertices with the critic under bfloat16 autocast,
+            then re-evaluates the ``screen_top_k`` best in float32 and returns the best of
+            those. **Approximate** (the exact argmin is missed when bf16 ranks it below
+            the top k): off by default; its agreement rate with exhaustive search is
+            measured in ``benchmarks/vertex_search.py --screen bf16``.
+        screen_top_k: candidates re-checked in float32 (default 2).
 
     Examples:
         >>> import torch
@@ -133,6 +139,8 @@ class VertexAdversaryModule(TensorDictModuleBase):
         max_memory_mb: float = 256.0,
         factored: bool | None = None,
         low_rank: bool | None = None,
+        screen: str | None = None,
+        screen_top_k: int = 2,
     ) -> None:
         super().__init__()
         spec = bounded_action_spec(action_spec, action_key)
@@ -187,6 +195,12 @@ class VertexAdversaryModule(TensorDictModuleBase):
             low_rank = can_low_rank and 2 ** int(self.low.shape[-1]) >= 128
         self.low_rank = bool(low_rank)
         self.factored = bool(factored) or self.low_rank
+        if screen not in (None, "bf16"):
+            raise ValueError(f"screen={screen!r} is not one of [None, 'bf16'].")
+        if screen_top_k < 1:
+            raise ValueError(f"screen_top_k={screen_top_k} must be >= 1.")
+        self.screen = screen
+        self.screen_top_k = int(screen_top_k)
         self.alpha = alpha
         self.search = search
 
@@ -386,7 +400,49 @@ class VertexAdversaryModule(TensorDictModuleBase):
         return q
 
     @torch.no_grad()
+    def _screened(self, obs: TensorDictBase, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """bf16 pass over every vertex, float32 re-check of the ``screen_top_k`` best (approximate)."""
+        vertices = self.vertices().to(action)
+        k = min(self.screen_top_k, vertices.shape[0])
+        with torch.autocast(device_type=action.device.type, dtype=torch.bfloat16):
+            coarse = self._all_values(obs, action, vertices).float()
+        # candidates in vertex order, so the float32 argmin breaks ties to the lowest index
+        candidates = coarse.topk(k, dim=-1, largest=False).indices.sort(-1).values
+        chosen = vertices[candidates]  # (n, k, N)
+        q = self._critic_value(
+            obs.unsqueeze(-1).expand(*candidates.shape),
+            mix_actions(action.unsqueeze(-2), chosen, self._alpha),
+        )
+        best = q.argmin(-1, keepdim=True)
+        return chosen.gather(1, best.unsqueeze(-1).expand(-1, 1, chosen.shape[-1])).squeeze(1), q.gather(
+            1, best
+        ).squeeze(1)
+
+    def _all_values(self, obs: TensorDictBase, action: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
+        """``Q(s, mix(a, v))`` for every state and vertex, shape ``(n, 2^N)``, chunked like the exact scan."""
+        n_states, n_vertices = action.shape[0], vertices.shape[0]
+        factored = self._factored_evaluator(obs, action, vertices) if self.factored else None
+        pairs = max(1, int(self.max_memory_mb * 2**20) // self._bytes_per_pair)
+        state_chunk = min(n_states, pairs)
+        vertex_chunk = max(1, min(n_vertices, pairs // state_chunk))
+        out = torch.empty(n_states, n_vertices, device=action.device)
+        for s0 in range(0, n_states, state_chunk):
+            s1 = min(s0 + state_chunk, n_states)
+            for v0 in range(0, n_vertices, vertex_chunk):
+                v1 = min(v0 + vertex_chunk, n_vertices)
+                if factored is not None:
+                    out[s0:s1, v0:v1] = factored(s0, s1, v0, v1)
+                else:
+                    mixed = mix_actions(action[s0:s1].unsqueeze(-2), vertices[v0:v1], self._alpha)
+                    out[s0:s1, v0:v1] = self._critic_value(
+                        obs[s0:s1].unsqueeze(-1).expand(s1 - s0, v1 - v0), mixed
+                    )
+        return out
+
+    @torch.no_grad()
     def _exhaustive(self, obs: TensorDictBase, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.screen is not None:
+            return self._screened(obs, action)
         vertices = self.vertices().to(action)
         n_states, n_vertices = action.shape[0], vertices.shape[0]
         factored = self._factored_evaluator(obs, action, vertices) if self.factored else None
