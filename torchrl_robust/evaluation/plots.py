@@ -161,7 +161,7 @@ def plot_learning_curves(run_dirs: dict[str, list[Path]], out: str | Path) -> Pa
             continue
         steps = sorted(set.intersection(*(set(c) for c in curves)))
         mean = [np.mean([c[s] for c in curves]) for s in steps]
-        ax.plot(steps, mean, label=f"{label} ({len(curves)} seeds)")
+        ax.plot(steps, mean, label=f"{label} ({len(curves)} seed{'s' if len(curves) != 1 else ''})")
         drew = True
     if not drew:
         plt.close(fig)
