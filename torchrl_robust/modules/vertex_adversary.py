@@ -419,13 +419,13 @@ class VertexAdversaryModule(TensorDictModuleBase):
         ).squeeze(1)
 
     def _all_values(self, obs: TensorDictBase, action: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
-        """``Q(s, mix(a, v))`` for every state and vertex, shape ``(n, 2^N)``, chunked like the exact scan."""
+        """``Q(s, mix(a, v))`` for every state and vertex, ``(n, 2^N)``, in chunks under ``max_memory_mb``."""
         n_states, n_vertices = action.shape[0], vertices.shape[0]
         factored = self._factored_evaluator(obs, action, vertices) if self.factored else None
         pairs = max(1, int(self.max_memory_mb * 2**20) // self._bytes_per_pair)
         state_chunk = min(n_states, pairs)
         vertex_chunk = max(1, min(n_vertices, pairs // state_chunk))
-        out = torch.empty(n_states, n_vertices, device=action.device)
+        out = torch.empty(n_states, n_vertices, device=action.device, dtype=action.dtype)
         for s0 in range(0, n_states, state_chunk):
             s1 = min(s0 + state_chunk, n_states)
             for v0 in range(0, n_vertices, vertex_chunk):
@@ -444,37 +444,10 @@ class VertexAdversaryModule(TensorDictModuleBase):
         if self.screen is not None:
             return self._screened(obs, action)
         vertices = self.vertices().to(action)
-        n_states, n_vertices = action.shape[0], vertices.shape[0]
-        factored = self._factored_evaluator(obs, action, vertices) if self.factored else None
-        pairs = max(1, int(self.max_memory_mb * 2**20) // self._bytes_per_pair)
-        state_chunk = min(n_states, pairs)
-        vertex_chunk = max(1, min(n_vertices, pairs // state_chunk))
-        best_value = action.new_empty(n_states)
-        best_index = torch.empty(n_states, dtype=torch.long, device=action.device)
-        for s0 in range(0, n_states, state_chunk):
-            s1 = min(s0 + state_chunk, n_states)
-            obs_c = obs[s0:s1].unsqueeze(-1)
-            a_c = action[s0:s1].unsqueeze(-2)
-            chunk_best = None
-            for v0 in range(0, n_vertices, vertex_chunk):
-                v1 = min(v0 + vertex_chunk, n_vertices)
-                if factored is not None:
-                    q = factored(s0, s1, v0, v1)
-                else:
-                    mixed = mix_actions(a_c, vertices[v0:v1], self._alpha)
-                    q = self._critic_value(obs_c.expand(s1 - s0, v1 - v0), mixed)
-                q_min, idx = q.min(-1)
-                idx = idx + v0
-                if chunk_best is None:
-                    chunk_best = (q_min, idx)
-                else:
-                    # strict '<': an earlier vertex keeps a tie, as one unchunked argmin would
-                    better = q_min < chunk_best[0]
-                    chunk_best = (
-                        torch.where(better, q_min, chunk_best[0]),
-                        torch.where(better, idx, chunk_best[1]),
-                    )
-            best_value[s0:s1], best_index[s0:s1] = chunk_best
+        # (n, 2^N) values are small next to the chunked activations; argmin keeps the first
+        # (lowest-index) vertex on ties, however the evaluation was chunked
+        values = self._all_values(obs, action, vertices)
+        best_value, best_index = values.min(-1)
         return vertices[best_index], best_value
 
     def _sign(self, obs: TensorDictBase, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
