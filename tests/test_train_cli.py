@@ -248,3 +248,15 @@ def test_multirun_local_launcher(tmp_path):
     spans = sorted((r["started_at"], r["finished_at"]) for r in results)
     assert spans[1][0] < spans[0][1]
     assert not (spans[2][0] < spans[0][1] and spans[2][0] < spans[1][1])
+
+
+def test_ou_noise_on_the_protagonist_runs(tmp_path):
+    """Tessler's exploration (OU on the protagonist, which needs InitTracker) through the real CLI."""
+    cmd = [
+        sys.executable, str(ROOT / "run.py"), "env=Pendulum-v1", "algo=ar_ddpg", "exploration.noise=ou",
+        "exploration.target=protagonist", "train.total_frames=400", "train.init_random_frames=100",
+        "train.eval_episodes=1", "logger=none", f"hydra.run.dir={tmp_path}",
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert json.loads((tmp_path / "result.json").read_text())["frames"] == 400

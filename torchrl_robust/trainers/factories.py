@@ -21,7 +21,6 @@ from torchrl.envs import (
     InitTracker,
     ObservationNorm,
     RewardSum,
-    StepCounter,
     TransformedEnv,
 )
 from torchrl.modules import (
@@ -73,6 +72,7 @@ def make_env(
     noise_std: float = 0.0,
     obs_norm: ObservationNorm | None = None,
     perturbable: bool = False,
+    track_init: bool = False,
 ) -> TransformedEnv:
     """A gymnasium env as an NR-MDP: float32 observations, episode return, ``ActionMixTransform``.
 
@@ -86,10 +86,12 @@ def make_env(
         perturbable: add a :class:`MujocoPerturbation` even at nominal factors (so
             an evaluation can change them per cell); it is added anyway when the
             config asks for non-nominal MuJoCo parameters.
+        track_init: add ``InitTracker`` (``is_init``), which OU exploration noise needs.
     """
     kwargs = {} if cfg.max_episode_steps is None else {"max_episode_steps": cfg.max_episode_steps}
     base = GymEnv(cfg.name, **kwargs)
-    transforms = [DoubleToFloat(), StepCounter(), InitTracker(), RewardSum()]
+    # InitTracker only where OU noise needs episode starts: every transform costs time at every step
+    transforms = [DoubleToFloat(), RewardSum()] + ([InitTracker()] if track_init else [])
     norm = None
     if cfg.obs_norm:
         norm = ObservationNorm(in_keys=["observation"], standard_normal=True)

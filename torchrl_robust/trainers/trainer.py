@@ -122,7 +122,12 @@ class Trainer:
         if cfg.threads > 0:
             torch.set_num_threads(cfg.threads)
         _seed_everything(cfg.seed)
-        self.env = make_env(cfg.env, training_alpha(cfg, 0), noise_std=self._mixed_noise())
+        self.env = make_env(
+            cfg.env,
+            training_alpha(cfg, 0),
+            noise_std=self._mixed_noise(),
+            track_init=cfg.exploration.noise == "ou",
+        )
         self.env.set_seed(cfg.seed)
         self.eval_env = make_env(cfg.env, 0.0, obs_norm=observation_norm(self.env))
         self.eval_env.set_seed(cfg.seed + 1_000_003)
