@@ -11,9 +11,9 @@ import sys
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from torchrl_robust.config import Config, register_configs
+from torchrl_robust.config import register_configs, to_config
 from torchrl_robust.evaluation.job import run_grid_job
 from torchrl_robust.trainers import train
 
@@ -24,8 +24,7 @@ register_configs()
 def main(cfg: DictConfig) -> dict:
     run_dir = HydraConfig.get().runtime.output_dir
     if cfg.checkpoint:
-        typed = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(Config), cfg))
-        payload = run_grid_job(typed, run_dir)
+        payload = run_grid_job(to_config(cfg), run_dir)
         seconds = sum(r["wall_time_s"] for r in payload["runs"])
         print(
             f"[torchrl_robust] evaluated {len(payload['runs'])} run(s) in {seconds:.1f} s "

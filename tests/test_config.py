@@ -5,8 +5,8 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
-from torchrl_robust.config import Config, register_configs, validate_config
-from torchrl_robust.trainers.trainer import _as_config, training_alpha
+from torchrl_robust.config import Config, register_configs, to_config, validate_config
+from torchrl_robust.trainers.trainer import training_alpha
 
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
 ALGOS = ["ddpg", "ar_ddpg", "ear_ddpg"]
@@ -28,7 +28,7 @@ def test_every_algo_env_composes(algo, env):
         overrides.append("algo.search=auto")
     cfg = _compose(*overrides)
     assert cfg.algo.name == algo and cfg.env.name == env
-    typed = _as_config(cfg)
+    typed = to_config(cfg)
     assert isinstance(typed, Config)
     validate_config(typed)
 
@@ -43,15 +43,15 @@ def test_defaults_are_shared_across_algorithms():
 def test_tessler_preset():
     cfg = _compose("algo=ar_ddpg", "+preset=tessler")
     assert cfg.network.actor_cells == [64, 64] and cfg.algo.schedule == "alternate"
-    validate_config(_as_config(cfg))
+    validate_config(to_config(cfg))
 
 
 def test_curriculum_alpha():
-    cfg = _as_config(_compose("algo=ear_ddpg", "algo.alpha_curriculum=true", "alpha=0.1"))
+    cfg = to_config(_compose("algo=ear_ddpg", "algo.alpha_curriculum=true", "alpha=0.1"))
     assert training_alpha(cfg, 0) == 0.0
     assert training_alpha(cfg, 12_000) == pytest.approx(0.002)
     assert training_alpha(cfg, 10_000_000) == 0.1
-    assert training_alpha(_as_config(_compose("algo=ddpg")), 5000) == 0.0
+    assert training_alpha(to_config(_compose("algo=ddpg")), 5000) == 0.0
 
 
 @pytest.mark.parametrize(
@@ -96,6 +96,6 @@ def test_compose_errors(override, match):
     ],
 )
 def test_validation_errors(overrides, match):
-    cfg = _as_config(_compose(*overrides))
+    cfg = to_config(_compose(*overrides))
     with pytest.raises(ValueError, match=match):
         validate_config(cfg)

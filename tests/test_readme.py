@@ -57,8 +57,7 @@ def test_every_run_py_command_in_the_readme_composes(tmp_path):
     """Each `python run.py ...` of the command table composes (launchers, presets) and validates."""
     from hydra import compose, initialize_config_dir
 
-    from torchrl_robust.config import register_configs, validate_config
-    from torchrl_robust.trainers.trainer import _as_config
+    from torchrl_robust.config import register_configs, to_config, validate_config
 
     register_configs()
     commands = _table_commands("python run.py")
@@ -70,7 +69,7 @@ def test_every_run_py_command_in_the_readme_composes(tmp_path):
         overrides = [o.split(",")[0] if "=" in o and not o.startswith("hydra") else o for o in overrides]
         with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
             cfg = compose("config", overrides=overrides, return_hydra_config=True)
-        validate_config(_as_config({k: v for k, v in cfg.items() if k != "hydra"}))
+        validate_config(to_config({k: v for k, v in cfg.items() if k != "hydra"}))
 
 
 def test_benchmark_commands_run(tmp_path):

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from torchrl_robust.modules.vertex_adversary import SEARCH_STRATEGIES
 
@@ -38,6 +38,7 @@ __all__ = [
     "config_differences",
     "register_configs",
     "short_dirname",
+    "to_config",
     "validate_config",
 ]
 
@@ -311,6 +312,20 @@ def compose_config(overrides: list[str] = (), config_dir: str | Path | None = No
         raise FileNotFoundError(f"no config.yaml in {config_dir}: pass config_dir=<your conf folder>.")
     with initialize_config_dir(config_dir=str(config_dir), version_base="1.3"):
         cfg = compose("config", overrides=list(overrides))
+    return to_config(cfg)
+
+
+def to_config(cfg: Config | DictConfig | dict) -> Config:
+    """A typed :class:`Config` from a composed ``DictConfig``, a plain dict or a saved ``config.yaml``.
+
+    Unknown keys and wrong types raise here, as at compose time.
+
+    Examples:
+        >>> to_config({"alpha": 0.2, "algo": {"name": "ddpg"}}).algo.name
+        'ddpg'
+    """
+    if isinstance(cfg, Config):
+        return cfg
     return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(Config), cfg))
 
 

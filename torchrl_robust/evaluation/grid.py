@@ -110,15 +110,13 @@ def load_run(run_dir: str | Path, *, perturbable: bool = True):
     """
     from omegaconf import OmegaConf
 
-    from torchrl_robust.config import Config
+    from torchrl_robust.config import to_config
     from torchrl_robust.trainers.factories import make_agent, make_env, observation_norm
 
     run_dir = Path(run_dir)
     if not (run_dir / "config.yaml").exists():
         raise FileNotFoundError(f"{run_dir} is not a run directory (no config.yaml).")
-    cfg = OmegaConf.to_object(
-        OmegaConf.merge(OmegaConf.structured(Config), OmegaConf.load(run_dir / "config.yaml"))
-    )
+    cfg = to_config(OmegaConf.load(run_dir / "config.yaml"))
     loaded = CheckpointManager(run_dir / "checkpoints").load()
     if loaded is None:
         raise FileNotFoundError(f"{run_dir} has no checkpoint to evaluate.")

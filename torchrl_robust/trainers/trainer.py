@@ -20,7 +20,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SoftUpdate
 from tqdm.auto import tqdm
 
-from torchrl_robust.config import Config, config_differences, validate_config
+from torchrl_robust.config import Config, config_differences, to_config, validate_config
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 from torchrl_robust.trainers.checkpoint import CheckpointManager, get_rng_state, set_rng_state
@@ -369,12 +369,6 @@ class Trainer:
         return status
 
 
-def _as_config(cfg: DictConfig | Config) -> Config:
-    if isinstance(cfg, Config):
-        return cfg
-    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(Config), cfg))
-
-
 def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any]:
     """Trains one run in ``run_dir`` and returns its ``result.json`` content.
 
@@ -385,7 +379,7 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
     trained again. SIGINT/SIGTERM write a checkpoint before returning with
     ``status == "interrupted"``.
     """
-    cfg = _as_config(cfg)
+    cfg = to_config(cfg)
     validate_config(cfg)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -413,7 +407,7 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
                 f"{run_dir} holds a checkpoint of a run with another config ({'; '.join(diffs)}): "
                 "resuming would mix two experiments; pick another hydra.run.dir."
             )
-    OmegaConf.save(OmegaConf.structured(cfg), saved_path)
+    OmegaConf.save(current, saved_path)
     started, started_at = time.perf_counter(), time.time()
     trainer = Trainer(cfg, run_dir)
     resumed = None
@@ -430,7 +424,7 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
     logger = MetricsLogger(
         run_dir,
         cfg.logger.backend,
-        config=OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True),
+        config=current,
         project=cfg.logger.project,
         mode=cfg.logger.mode,
         resume_step=resumed_from or 0,  # rows past the restart point (or all, without a checkpoint) go
