@@ -1,0 +1,24 @@
+# @package _global_
+# The Hopper-v4 study of docs/results/hopper-v4/ (issue 7): 4 algorithms × 3 seeds at α = 0.1.
+#   python run.py +sweep=hopper_study hydra/launcher=local logger=csv
+# Rerunning the same command resumes every unfinished run from its last checkpoint and skips
+# finished ones (the sweep folder is fixed, not timestamped, for that reason).
+# Budget: 300k frames per run with 64-64 networks (Tessler's sizes) so that the 12 runs fit
+# about 2.5 h on this 2-core machine; every other setting is the shared default
+# (400-300 nets would take about 6 h, see benchmarks/README.md).
+hydra:
+  mode: MULTIRUN
+  sweep:
+    dir: outputs/study/hopper-v4
+  sweeper:
+    params:
+      # seed-major, so that an interrupted study has whole seeds of all four algorithms
+      seed: 0,1,2
+      algo: ddpg,ar_ddpg_10,ar_ddpg,ear_ddpg
+network:
+  actor_cells: [64, 64]
+  critic_cells: [64, 64]
+train:
+  total_frames: 300000
+  eval_every: 20000
+  checkpoint_every: 20000
