@@ -72,6 +72,39 @@ def test_grid_rows_are_correct_and_paired(trained):
     assert by_cell[(0.5, 1.0, "none")]["returns"] != by_cell[(1.0, 1.0, "none")]["returns"]
 
 
+@pytest.mark.parametrize("cell", [(0.5, 1.0, "none"), (1.0, 1.5, "vertex:0.2")])
+def test_batched_episodes_are_the_single_env_episodes(trained, cell):
+    """The grid's side-by-side episodes (one vector env) equal one env seeded seed + e, episode by episode."""
+    import torch
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from torchrl_robust import set_mujoco_scales
+    from torchrl_robust.evaluation.grid import Cell, _policy, load_run, parse_perturbation
+    from torchrl_robust.trainers.factories import mix_transform
+
+    mass, friction, perturbation = cell
+    # two cells with early, uneven episode ends first: the compared one is the worker's third
+    out = evaluate_grid(
+        trained / "ear_ddpg", masses=[mass], frictions=[friction], episodes=4, seed=7, workers=1,
+        perturbations=["random_action:0.3", "nr_random:0.2", perturbation],
+    )  # fmt: skip
+    (row,) = [r for r in out["rows"] if r["kind"] == perturbation.partition(":")[0]]
+    _, env, agent = load_run(trained / "ear_ddpg")
+    set_mujoco_scales(env, mass_scale=mass, friction_scale=friction)
+    policy, alpha = _policy(agent, Cell(mass, friction, *parse_perturbation(perturbation)), "auto")
+    mix_transform(env).alpha = alpha
+    returns, lengths = [], []
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        for episode in range(4):
+            env.set_seed(7 + episode)
+            rollout = env.rollout(100_000, policy, break_when_any_done=True)
+            returns.append(rollout["next", "reward"].sum().item())
+            lengths.append(rollout.numel())
+    assert row["lengths"] == lengths
+    assert row["returns"] == pytest.approx(returns, rel=1e-4)
+    assert len(set(lengths)) > 1 or len(set(returns)) > 1  # the seeds really give different episodes
+
+
 def test_grid_rejects_bad_factors(trained):
     with pytest.raises(ValueError, match="mass factor 0 must be positive"):
         evaluate_grid(trained / "ddpg", masses=[0], episodes=1)

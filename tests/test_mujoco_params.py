@@ -136,3 +136,35 @@ def test_errors():
         set_mujoco_scales(GymEnv("Hopper-v4"), mass_scale=1.0)
     with pytest.raises(TypeError, match="not a MuJoCo env"):
         MujocoParams(gym.make("Pendulum-v1"))
+
+
+def test_every_model_of_a_sync_vector_env():
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    vec = SyncVectorEnv([lambda: gym.make("Hopper-v4")] * 3, autoreset_mode=AutoresetMode.SAME_STEP)
+    env = TransformedEnv(GymWrapper(vec), MujocoPerturbation(mass_scale=1.5))
+    assert env.batch_size == (3,)
+    check_env_specs(env)
+    set_mujoco_scales(env, mass_scale=0.5, friction_scale=2.0)
+    models = [sub.unwrapped.model for sub in vec.envs]
+    assert len({id(m) for m in models}) == 3
+    # GymWrapper puts TorchRL's VecGymEnvTransform (auto-reset bookkeeping) first
+    perturbation = env.transform[-1]
+    assert [p.model for p in perturbation.all_params] == models
+    nominal = perturbation.params.nominal_mass
+    for model in models:
+        np.testing.assert_allclose(model.body_mass, nominal * 0.5)
+    perturbation.set_scales()
+    for model in models:
+        np.testing.assert_array_equal(model.body_mass, nominal)
+
+
+def test_async_vector_env_is_refused_with_the_fix():
+    from gymnasium.vector import AsyncVectorEnv, AutoresetMode
+
+    vec = AsyncVectorEnv([lambda: gym.make("Hopper-v4")] * 2, autoreset_mode=AutoresetMode.SAME_STEP)
+    try:
+        with pytest.raises(TypeError, match="SyncVectorEnv"):
+            TransformedEnv(GymWrapper(vec), MujocoPerturbation(mass_scale=1.5))
+    finally:
+        vec.close()

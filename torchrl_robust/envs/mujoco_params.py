@@ -12,7 +12,8 @@ MuJoCo caveats this module handles (see the project notes):
   scales ``body_inertia`` by the same factor, which keeps the bodies' shapes
   physically consistent;
 - the model is reached through ``env.unwrapped.model`` (gymnasium ≥ 1.0), through
-  any gymnasium wrappers.
+  any gymnasium wrappers; in a gymnasium ``SyncVectorEnv`` every sub-env's model is
+  set (an ``AsyncVectorEnv``'s models live in other processes and are refused).
 """
 
 from __future__ import annotations
@@ -114,14 +115,22 @@ class MujocoParams:
         m.geom_friction[g] = self.nominal_friction[g] * friction_scale
 
 
-def _gym_env_of(env: EnvBase):
+def _gym_envs_of(env: EnvBase) -> list:
+    """The gymnasium env(s) a TorchRL env wraps: the sub-envs of a ``SyncVectorEnv``, else ``[env]``."""
     base = env
     while hasattr(base, "base_env"):
         base = base.base_env
     gym_env = getattr(base, "_env", None)
     if gym_env is None:
         raise TypeError(f"{type(base).__name__} does not wrap a gymnasium env: use GymEnv or GymWrapper.")
-    return gym_env
+    if hasattr(gym_env, "num_envs"):
+        if not hasattr(gym_env, "envs"):
+            raise TypeError(
+                f"{type(gym_env).__name__} runs its MuJoCo models in other processes, where they cannot be "
+                "perturbed: wrap a gymnasium SyncVectorEnv instead (GymWrapper(SyncVectorEnv(...)))."
+            )
+        return list(gym_env.envs)
+    return [gym_env]
 
 
 class MujocoPerturbation(Transform):
@@ -161,18 +170,23 @@ class MujocoPerturbation(Transform):
         scale_inertia: bool = False,
     ) -> None:
         super().__init__(in_keys=[], out_keys=[])
-        self._params: MujocoParams | None = None
+        self._params: list[MujocoParams] | None = None
         self._scales = {}
         self.set_scales(mass_scale, friction_scale, bodies=bodies, geoms=geoms, scale_inertia=scale_inertia)
 
     @property
-    def params(self) -> MujocoParams:
-        """The :class:`MujocoParams` of the wrapped env (found and cached on first use)."""
+    def all_params(self) -> list[MujocoParams]:
+        """One :class:`MujocoParams` per MuJoCo model the env steps (found and cached on first use)."""
         if self._params is None:
             if self.parent is None:
                 raise RuntimeError("MujocoPerturbation is not attached to an env yet.")
-            self._params = MujocoParams(_gym_env_of(self.parent))
+            self._params = [MujocoParams(gym_env) for gym_env in _gym_envs_of(self.parent)]
         return self._params
+
+    @property
+    def params(self) -> MujocoParams:
+        """The :class:`MujocoParams` of the wrapped env (of its first sub-env for a vector env)."""
+        return self.all_params[0]
 
     @property
     def scales(self) -> dict:
@@ -201,13 +215,14 @@ class MujocoPerturbation(Transform):
 
     def _apply_scales(self) -> None:
         s = self._scales
-        self.params.apply(
-            s["mass_scale"],
-            s["friction_scale"],
-            bodies=s["bodies"],
-            geoms=s["geoms"],
-            scale_inertia=s["scale_inertia"],
-        )
+        for params in self.all_params:
+            params.apply(
+                s["mass_scale"],
+                s["friction_scale"],
+                bodies=s["bodies"],
+                geoms=s["geoms"],
+                scale_inertia=s["scale_inertia"],
+            )
 
     def set_container(self, container) -> None:
         """Attaches to an env; applies (and validates names) at once when the env is reachable."""

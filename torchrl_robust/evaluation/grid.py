@@ -3,10 +3,16 @@
 A grid cell is ``(mass, friction, perturbation kind, level)``. Each cell runs the
 deterministic protagonist for a fixed number of episodes whose seeds
 (``seed + episode``) are the same for every run and cell, so comparisons across
-algorithms are paired. The cells are split over worker processes; each worker
-builds its env once and changes the MuJoCo parameters between cells (nominal ×
-factor from cached values), so an 11 × 11 grid costs ``workers`` env set-ups,
-not 121.
+algorithms are paired. The episodes of a cell run side by side in one batched env
+(a gymnasium ``SyncVectorEnv`` of ``episodes`` copies: one policy call and one
+TorchRL step per ``episodes`` env steps; 1.7x faster than one env per episode on
+an 11-mass Hopper grid, where the copies whose episode ended keep stepping until
+the longest one ends). Copy ``e`` is seeded ``seed + e`` and starts the episode a
+single env seeded ``seed + e`` would; the trajectories agree up to float rounding
+of the batched policy call, which a long episode can amplify. The cells are split over worker processes; each
+worker builds its env once and changes the MuJoCo parameters between cells
+(nominal × factor from cached values), so an 11 × 11 grid costs ``workers`` env
+set-ups, not 121.
 
 Perturbation kinds:
 
@@ -30,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -38,7 +44,7 @@ from torchrl_robust.envs.mujoco_params import set_mujoco_scales
 from torchrl_robust.evaluation.stats import mean_ci
 from torchrl_robust.trainers.checkpoint import CheckpointManager
 
-__all__ = ["PERTURBATION_KINDS", "Cell", "evaluate_grid", "load_run", "parse_perturbation"]
+__all__ = ["PERTURBATION_KINDS", "Cell", "evaluate_grid", "first_episodes", "load_run", "parse_perturbation"]
 
 PERTURBATION_KINDS = ("none", "random_action", "nr_random", "vertex")
 
@@ -101,8 +107,14 @@ class _RandomAdversary(TensorDictModuleBase):
         return td
 
 
-def load_run(run_dir: str | Path, *, perturbable: bool = True):
+def load_run(run_dir: str | Path, *, perturbable: bool = True, num_envs: int = 0):
     """Rebuilds a finished run's env (with a ``MujocoPerturbation``) and networks from its last checkpoint.
+
+    Args:
+        run_dir: the run directory (``config.yaml`` and ``checkpoints/``).
+        perturbable: give the env a ``MujocoPerturbation`` (at nominal factors).
+        num_envs: ``k > 0`` builds a batched env of ``k`` copies (see
+            :func:`~torchrl_robust.trainers.factories.make_env`).
 
     Returns:
         ``(cfg, env, agent)``; ``agent.frames`` is the checkpoint's frame count and
@@ -121,7 +133,7 @@ def load_run(run_dir: str | Path, *, perturbable: bool = True):
     if loaded is None:
         raise FileNotFoundError(f"{run_dir} has no checkpoint to evaluate.")
     state = loaded[0]
-    env = make_env(cfg.env, 0.0, perturbable=perturbable)
+    env = make_env(cfg.env, 0.0, perturbable=perturbable, num_envs=num_envs)
     norm = observation_norm(env)
     if norm is not None:
         norm.load_state_dict(state["obs_norm"])
@@ -147,12 +159,34 @@ def _policy(agent, cell: Cell, search: str) -> tuple[TensorDictModuleBase, float
     return TensorDictSequential(agent.actor, attack), cell.level
 
 
+def first_episodes(rollout: TensorDictBase) -> tuple[list[float], list[int]]:
+    """Return and length of each batch entry's first episode in a ``[batch, time]`` rollout.
+
+    Steps after an entry's first ``done`` (an auto-reset episode, or the rows a
+    ``break_when_all_done`` rollout repeats) are not counted.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> done = torch.tensor([[0, 1, 0], [0, 0, 1]], dtype=torch.bool).unsqueeze(-1)
+        >>> td = TensorDict({("next", "done"): done, ("next", "reward"): torch.ones(2, 3, 1)}, [2, 3])
+        >>> first_episodes(td)
+        ([2.0, 3.0], [2, 3])
+    """
+    done = rollout["next", "done"].reshape(rollout.shape).long()
+    # a step counts while no done came before it (its own done included)
+    counted = (done.cumsum(-1) - done) == 0
+    reward = rollout["next", "reward"].reshape(rollout.shape)
+    returns = torch.where(counted, reward, torch.zeros_like(reward)).sum(-1)
+    return returns.tolist(), counted.sum(-1).tolist()
+
+
 def _run_cells(run_dir: str, cells: list[Cell], episodes: int, seed: int, scale_inertia: bool) -> list[dict]:
     from torchrl_robust.trainers.factories import mix_transform
 
     torch.set_num_threads(1)
-    _, env, agent = load_run(run_dir)
+    _, env, agent = load_run(run_dir, num_envs=episodes)
     transform = mix_transform(env)
+    done_shape = env.full_done_spec["done"].shape
     rows = []
     for cell in cells:
         set_mujoco_scales(
@@ -160,14 +194,20 @@ def _run_cells(run_dir: str, cells: list[Cell], episodes: int, seed: int, scale_
         )
         policy, alpha = _policy(agent, cell, "auto")
         transform.alpha = alpha
-        returns, lengths = [], []
+        env.set_seed(seed)  # copy e starts the episode a single env seeded seed + e would
+        torch.manual_seed(seed)  # the random perturbations are paired across runs too
+        # After a rollout, a plain reset() would let TorchRL's VecGymEnvTransform hand back the
+        # copies that auto-reset mid-rollout (unseeded) as they are: ask for a full reset. (Before
+        # any step, the transform has no done memo and an explicit "_reset" fails in TorchRL 0.15.)
+        # (A new request each time: reset() and rollout() write into the tensordict they are given.)
+        full_reset = TensorDict({"_reset": torch.ones(done_shape, dtype=torch.bool)}, env.batch_size)
+        start = env.reset(full_reset if rows else None)
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            for episode in range(episodes):
-                env.set_seed(seed + episode)
-                torch.manual_seed(seed + episode)  # the random perturbations are paired too
-                rollout = env.rollout(100_000, policy, break_when_any_done=True)
-                returns.append(rollout["next", "reward"].sum().item())
-                lengths.append(rollout.numel())
+            rollout = env.rollout(
+                100_000, policy, tensordict=start, auto_reset=False,
+                break_when_any_done=False, break_when_all_done=True,
+            )  # fmt: skip
+        returns, lengths = first_episodes(rollout)
         rows.append({**cell.__dict__, "returns": returns, "lengths": lengths})
     env.close()
     return rows

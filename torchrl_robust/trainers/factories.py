@@ -7,6 +7,7 @@ pipeline can reuse any of them without the trainer.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
@@ -18,6 +19,7 @@ from torchrl.envs import (
     DoubleToFloat,
     EnvBase,
     GymEnv,
+    GymWrapper,
     InitTracker,
     ObservationNorm,
     RewardSum,
@@ -73,6 +75,7 @@ def make_env(
     obs_norm: ObservationNorm | None = None,
     perturbable: bool = False,
     track_init: bool = False,
+    num_envs: int = 0,
 ) -> TransformedEnv:
     """A gymnasium env as an NR-MDP: float32 observations, episode return, ``ActionMixTransform``.
 
@@ -87,9 +90,24 @@ def make_env(
             an evaluation can change them per cell); it is added anyway when the
             config asks for non-nominal MuJoCo parameters.
         track_init: add ``InitTracker`` (``is_init``), which OU exploration noise needs.
+        num_envs: ``k > 0`` steps ``k`` copies in one in-process gymnasium ``SyncVectorEnv``
+            (batch size ``[k]``): one TorchRL step and one policy call per ``k`` env steps,
+            with every MuJoCo model reachable for perturbations. ``set_seed(s)`` seeds
+            copy ``i`` with ``s + i``, as ``k`` single envs seeded ``s, s + 1, …`` would be.
     """
     kwargs = {} if cfg.max_episode_steps is None else {"max_episode_steps": cfg.max_episode_steps}
-    base = GymEnv(cfg.name, **kwargs)
+    if num_envs > 0:
+        import gymnasium as gym
+        from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+        # GymEnv(num_envs=k) would build an AsyncVectorEnv (models in subprocesses);
+        # TorchRL accepts SAME_STEP or DISABLED auto-reset for a wrapped vector env.
+        vec = SyncVectorEnv(
+            [partial(gym.make, cfg.name, **kwargs)] * num_envs, autoreset_mode=AutoresetMode.SAME_STEP
+        )
+        base = GymWrapper(vec)
+    else:
+        base = GymEnv(cfg.name, **kwargs)
     # InitTracker only where OU noise needs episode starts: every transform costs time at every step
     transforms = [DoubleToFloat(), RewardSum()] + ([InitTracker()] if track_init else [])
     norm = None
