@@ -26,10 +26,8 @@ def main(cfg: DictConfig) -> dict:
     if cfg.checkpoint:
         payload = run_grid_job(to_config(cfg), run_dir)
         seconds = sum(r["wall_time_s"] for r in payload["runs"])
-        print(
-            f"[torchrl_robust] evaluated {len(payload['runs'])} run(s) in {seconds:.1f} s "
-            f"-> {run_dir}/grid.json"
-        )
+        done = "already evaluated (resume)" if payload.get("reused") else f"evaluated in {seconds:.1f} s"
+        print(f"[torchrl_robust] {len(payload['runs'])} run(s) {done} -> {run_dir}/grid.json")
         return payload
     result = train(cfg, run_dir)
     print(

@@ -110,6 +110,31 @@ def test_grid_rejects_bad_factors(trained):
         evaluate_grid(trained / "ddpg", masses=[0], episodes=1)
 
 
+def test_grid_job_redoes_only_what_is_not_finished(trained, tmp_path):
+    from torchrl_robust.evaluation.job import run_grid_job
+
+    def job(*overrides):
+        return run_grid_job(
+            compose_config([f"checkpoint={trained / 'ddpg'}", "grid.workers=1", *overrides]), tmp_path
+        )
+
+    first = job("grid.episodes=1")
+    assert "reused" not in first and first["grid"]["episodes"] == 1
+    written = (tmp_path / "grid.json").stat().st_mtime_ns
+    again = job("grid.episodes=1", "grid.workers=2")  # workers do not change the answer
+    assert again["reused"] and (tmp_path / "grid.json").stat().st_mtime_ns == written
+    assert [r["rows"][0]["returns"] for r in again["runs"]] == [
+        r["rows"][0]["returns"] for r in first["runs"]
+    ]
+    assert "reused" not in job("grid.episodes=1", "resume=false")
+    assert "reused" not in job("grid.episodes=2")  # another grid
+    # a grid.json of an older checkpoint of the run is not taken for this one
+    payload = json.loads((tmp_path / "grid.json").read_text())
+    payload["runs"][0]["run"]["frames"] -= 50
+    (tmp_path / "grid.json").write_text(json.dumps(payload))
+    assert "reused" not in job("grid.episodes=2")
+
+
 def _run_sweep(sweep_dir, launcher, *overrides):
     cmd = [
         sys.executable,

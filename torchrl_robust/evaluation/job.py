@@ -30,13 +30,55 @@ def find_runs(path: str | Path) -> list[Path]:
     return runs
 
 
+def _grid_request(cfg: Config) -> dict[str, Any]:
+    """What a grid job's result depends on, besides the checkpoints (``workers`` does not)."""
+    g = cfg.grid
+    return {
+        "masses": [float(m) for m in g.masses],
+        "frictions": [float(f) for f in g.frictions],
+        "perturbations": [str(p) for p in g.perturbations],
+        "episodes": int(g.episodes),
+        "seed": int(g.seed),
+        "scale_inertia": bool(g.scale_inertia),
+    }
+
+
+def _finished(out_dir: Path, checkpoint: str, request: dict, runs: list[Path]) -> dict | None:
+    """The job's earlier ``grid.json`` if it answers the same request on the same checkpoints."""
+    from torchrl_robust.trainers.checkpoint import CheckpointManager
+
+    path = out_dir / "grid.json"
+    if not path.exists():
+        return None
+    payload = json.loads(path.read_text())
+    if payload.get("checkpoint") != checkpoint or payload.get("grid") != request:
+        return None
+    done = {(r["run"]["run_dir"], r["run"]["frames"]) for r in payload["runs"]}
+    now = set()
+    for run_dir in runs:
+        loaded = CheckpointManager(run_dir / "checkpoints").load()
+        now.add((str(run_dir), None if loaded is None else int(loaded[0]["run_state"]["frames"])))
+    return payload if done == now else None
+
+
 def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
-    """Evaluates every run under ``cfg.checkpoint`` on ``cfg.grid``; writes ``grid.json`` and ``grid.csv``."""
+    """Evaluates every run under ``cfg.checkpoint`` on ``cfg.grid``; writes ``grid.json`` and ``grid.csv``.
+
+    With ``cfg.resume`` (the default), a job folder whose ``grid.json`` already answers
+    the same grid on the same checkpoints (same runs, same frame counts) is not
+    evaluated again: rerunning an interrupted evaluation sweep into the same
+    ``hydra.sweep.dir`` only does the jobs that did not finish.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     g = cfg.grid
+    request = _grid_request(cfg)
+    run_dirs = find_runs(cfg.checkpoint)
+    if cfg.resume and (payload := _finished(out_dir, str(cfg.checkpoint), request, run_dirs)) is not None:
+        payload["reused"] = True
+        return payload
     runs = []
-    for run_dir in find_runs(cfg.checkpoint):
+    for run_dir in run_dirs:
         runs.append(
             evaluate_grid(
                 run_dir,
@@ -49,7 +91,7 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
                 scale_inertia=g.scale_inertia,
             )
         )
-    payload = {"checkpoint": str(cfg.checkpoint), "runs": runs}
+    payload = {"checkpoint": str(cfg.checkpoint), "grid": request, "runs": runs}
     tmp = out_dir / "grid.json.tmp"
     tmp.write_text(json.dumps(payload, indent=1, default=float))
     with open(out_dir / "grid.csv", "w", newline="") as f:
