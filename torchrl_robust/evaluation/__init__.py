@@ -1,4 +1,4 @@
-"""Robustness evaluation: parameter and action-perturbation grids, sweep summaries, plots."""
+"""Robustness evaluation: parameter and action-perturbation grids, sweep summaries, plots, study reports."""
 
 from torchrl_robust.evaluation.grid import (
     PERTURBATION_KINDS,
@@ -8,6 +8,7 @@ from torchrl_robust.evaluation.grid import (
     parse_perturbation,
 )
 from torchrl_robust.evaluation.job import find_runs, run_grid_job
+from torchrl_robust.evaluation.report import compare_across_seeds, compare_paired, write_report
 from torchrl_robust.evaluation.stats import mean_ci
 from torchrl_robust.evaluation.summary import SummaryCallback, algo_label, collect_rows, write_summary
 
@@ -17,11 +18,14 @@ __all__ = [
     "SummaryCallback",
     "algo_label",
     "collect_rows",
+    "compare_across_seeds",
+    "compare_paired",
     "evaluate_grid",
     "find_runs",
     "load_run",
     "mean_ci",
     "parse_perturbation",
     "run_grid_job",
+    "write_report",
     "write_summary",
 ]

@@ -140,7 +140,7 @@ def plot_mass_curves(rows: list[dict], out: str | Path, friction: float = 1.0) -
 
 
 def plot_learning_curves(run_dirs: dict[str, list[Path]], out: str | Path) -> Path | None:
-    """``eval/return`` against frames from each run's ``metrics.csv``, mean over seeds per algorithm."""
+    """``eval/return`` against frames from each run's ``metrics.csv``: mean over seeds, 95% CI band."""
     fig, ax = plt.subplots(figsize=(6, 4))
     drew = False
     for label, dirs in run_dirs.items():
@@ -160,14 +160,21 @@ def plot_learning_curves(run_dirs: dict[str, list[Path]], out: str | Path) -> Pa
         if not curves:
             continue
         steps = sorted(set.intersection(*(set(c) for c in curves)))
-        mean = [np.mean([c[s] for c in curves]) for s in steps]
-        ax.plot(steps, mean, label=f"{label} ({len(curves)} seed{'s' if len(curves) != 1 else ''})")
+        stats = [mean_ci([c[s] for c in curves]) for s in steps]
+        ax.plot(
+            steps,
+            [s["mean"] for s in stats],
+            label=f"{label} ({len(curves)} seed{'s' if len(curves) != 1 else ''})",
+        )
+        if len(curves) > 1:
+            ax.fill_between(steps, [s["ci_low"] for s in stats], [s["ci_high"] for s in stats], alpha=0.2)
         drew = True
     if not drew:
         plt.close(fig)
         return None
     ax.set_xlabel("frames")
     ax.set_ylabel("evaluation return (nominal)")
+    ax.set_title("learning curves (band: 95% CI over seeds)", fontsize=9)
     ax.legend()
     path = Path(out) / "learning_curves.png"
     fig.savefig(path, dpi=120, bbox_inches="tight")

@@ -1,0 +1,101 @@
+"""The study report end to end: a real training multirun, two evaluation multiruns, the report CLI."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from torchrl_robust.evaluation.report import compare_across_seeds, compare_paired, run_scores
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = [
+    "env=Hopper-v4", "logger=csv", "train.total_frames=600", "train.init_random_frames=300",
+    "train.eval_every=0", "train.eval_episodes=1", "network.actor_cells=[16]",
+    "network.critic_cells=[16]", "optim.batch_size=32", "hydra/launcher=local",
+]  # fmt: skip
+
+
+def _run(*args):
+    env = {**os.environ, "WANDB_MODE": "disabled"}
+    proc = subprocess.run(
+        [sys.executable, *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=900
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    return proc
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("study")
+    _run("run.py", "-m", "algo=ddpg,ear_ddpg", "seed=0,1", *TINY, f"hydra.sweep.dir={root / 'train'}")
+    common = ["grid.episodes=2", "grid.workers=1", f"checkpoint={root / 'train'}"]
+    _run("run.py", "-m", "+sweep=mass_friction", "grid.masses=[0.5,1.0]", "grid.frictions=[1.0,1.5]",
+         *common, f"hydra.sweep.dir={root / 'grid'}")  # fmt: skip
+    _run("run.py", "-m", "+sweep=action_perturbation", "grid.perturbations=[none,vertex:0.1]",
+         *common, f"hydra.sweep.dir={root / 'actions'}")  # fmt: skip
+    report = ["--train", root / "train", "--grid", root / "grid", "--actions", root / "actions"]
+    proc = _run("-m", "torchrl_robust.evaluation.report", *map(str, report), "--out", str(root / "report"))
+    assert "4 runs scored" in proc.stdout
+    return root
+
+
+def test_report_scores_every_run_from_its_episodes(study):
+    results = json.loads((study / "report" / "results.json").read_text())
+    assert sorted(results["scores"]) == [f"{a}|seed={s}" for a in ("DDPG", "EAR-DDPG") for s in (0, 1)]
+    # recompute one run's scores from its grid.json, independently of the report code
+    (grid_job,) = [p.parent for p in (study / "grid").glob("*/grid.json")]
+    runs = json.loads((grid_job / "grid.json").read_text())["runs"]
+    ear0 = next(r for r in runs if r["run"]["algo"] == "ear_ddpg" and r["run"]["seed"] == 0)
+    means = {(c["mass"], c["friction"]): sum(c["returns"]) / 2 for c in ear0["rows"]}
+    score = results["scores"]["EAR-DDPG|seed=0"]
+    assert score["grid_mean"] == pytest.approx(sum(means.values()) / 4)
+    assert score["worst_cell"] == pytest.approx(min(means.values()))
+    assert score["nominal"] == pytest.approx(means[(1.0, 1.0)])
+    assert score["mass_mean"] == pytest.approx((means[(0.5, 1.0)] + means[(1.0, 1.0)]) / 2)
+
+
+def test_report_comparisons_tables_and_plots(study):
+    out = study / "report"
+    results = json.loads((out / "results.json").read_text())
+    assert len(results["across_seeds"]) == 4  # EAR-DDPG − DDPG on each score
+    assert {(c["n_first"], c["n_second"]) for c in results["across_seeds"]} == {(2, 2)}
+    conditions = {c["conditions_of"]: c["conditions"] for c in results["paired"]}
+    assert conditions == {"mass × friction grid": 4 * 2, "vertex attack": 1 * 2}
+    assert set(results["timing"]) == {"DDPG", "EAR-DDPG"}
+    md = (out / "results.md").read_text()
+    for heading in ("Training cost", "Robustness scores", "Return against body mass", "Action perturbations"):
+        assert heading in md
+    verdicts = md.count("| not significant |") + md.count("| **significant** |")
+    assert verdicts == len(results["across_seeds"]) + len(results["paired"])
+    for name in ("summary_training.csv", "summary_mass_friction.csv", "summary_action_perturbation.csv",
+                 "heatmaps.png", "mass_curves.png", "learning_curves.png"):  # fmt: skip
+        assert (out / name).stat().st_size > 0, name
+
+
+def test_across_seeds_interval_and_verdict():
+    clear = compare_across_seeds([100.0, 110.0, 120.0], [10.0, 20.0, 30.0])
+    assert clear["difference"] == pytest.approx(90.0) and clear["significant"]
+    assert 60.0 <= clear["ci_low"] < 90.0 < clear["ci_high"] <= 120.0
+    noisy = compare_across_seeds([0.0, 100.0, 50.0], [40.0, 60.0, 20.0])
+    assert not noisy["significant"] and noisy["ci_low"] < 0 < noisy["ci_high"]
+
+
+def test_paired_comparison_uses_only_shared_conditions():
+    def row(label, seed, mass, returns):
+        return {"label": label, "seed": seed, "kind": "none", "mass": mass, "friction": 1.0, "level": 0.0,
+                "returns": returns, "seeds": [7, 8]}  # fmt: skip
+
+    rows = [
+        row("A", 0, 1.0, [10.0, 20.0]),
+        row("A", 1, 1.0, [14.0, 24.0]),
+        row("B", 0, 1.0, [7.0, 17.0]),
+        row("A", 0, 2.0, [0.0, 0.0]),
+    ]  # fmt: skip  (mass 2.0 has no B: not a shared condition)
+    c = compare_paired(rows, "A", "B")
+    assert c["conditions"] == 2
+    assert c["difference"] == pytest.approx(5.0)  # A's mean over its runs (12, 22) minus B (7, 17)
+    assert c["probability_of_improvement"] == 1.0 and c["significant"]
+    assert run_scores(rows)[("A", 0)]["worst_cell"] == 0.0

@@ -1,0 +1,459 @@
+"""A study report from a training sweep and its evaluation sweeps: tables, paired statistics, plots.
+
+``python -m torchrl_robust.evaluation.report --train <sweep> --grid <sweep> [--actions <sweep>] --out <dir>``
+writes ``results.md`` (generated tables only: a hand-written report next to it quotes
+them), ``results.json``, the three sweeps' ``summary_*.csv`` and ``heatmaps.png``,
+``mass_curves.png``, ``learning_curves.png``.
+
+Two kinds of comparison, because they answer different questions:
+
+- **across training seeds** (the question "is algorithm A more robust than B?"): a
+  score per run (e.g. the mean return over the whole mass × friction grid), then the
+  difference of the algorithms' mean scores with a percentile-bootstrap 95% interval
+  that resamples the runs of each algorithm independently. With 3 seeds per
+  algorithm this interval is wide and under-covers; an interval that contains 0 is
+  reported as *not significant*.
+- **paired over test conditions** (given these trained runs, where does A beat B?):
+  per (cell, episode seed), the return averaged over each algorithm's runs; the
+  conditions are shared (same episode seeds everywhere), so TorchRL's
+  :func:`~torchrl.collectors.paired_comparison` applies. Its interval leaves out
+  training-seed variance and must not be read as the answer to the first question.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from collections import defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+from torchrl.collectors import paired_comparison
+
+from torchrl_robust.evaluation.stats import mean_ci
+from torchrl_robust.evaluation.summary import _job_dirs, algo_label, write_summary
+
+__all__ = [
+    "SCORES",
+    "compare_across_seeds",
+    "compare_paired",
+    "load_episodes",
+    "load_training",
+    "main",
+    "run_scores",
+    "write_report",
+]
+
+ORDER = ["DDPG", "AR-DDPG (10:1)", "AR-DDPG (1:1)", "EAR-DDPG"]
+
+# per-run robustness scores over the unperturbed mass × friction grid
+SCORES = {
+    "nominal": "return at mass × 1, friction × 1",
+    "grid_mean": "mean return over all mass × friction cells",
+    "worst_cell": "lowest cell mean over the grid",
+    "mass_mean": "mean return over the masses at friction × 1",
+}
+
+
+def _label(run: dict) -> str:
+    return algo_label(run["algo"], run.get("update_ratio"), run.get("schedule"))
+
+
+def _ordered(labels) -> list[str]:
+    labels = set(labels)
+    return [lb for lb in ORDER if lb in labels] + sorted(labels - set(ORDER))
+
+
+def load_training(train_dir: str | Path) -> list[dict[str, Any]]:
+    """One dict per finished training job of the sweep: its ``result.json`` plus label and folder."""
+    runs = []
+    for job in _job_dirs(Path(train_dir)):
+        path = job / "result.json"
+        if path.exists():
+            result = json.loads(path.read_text())
+            runs.append({**result, "label": _label(result), "run_dir": str(job)})
+    return runs
+
+
+def load_episodes(eval_dir: str | Path) -> list[dict[str, Any]]:
+    """One dict per run × cell of an evaluation sweep, with the per-episode returns."""
+    rows = []
+    for job in _job_dirs(Path(eval_dir)):
+        path = job / "grid.json"
+        if not path.exists():
+            continue
+        payload = json.loads(path.read_text())
+        for run in payload["runs"]:
+            info = run["run"]
+            for cell in run["rows"]:
+                # the episode seeds are the pairing key across runs
+                rows.append({**info, **cell, "label": _label(info), "seeds": run["episode_seeds"]})
+    return rows
+
+
+def run_scores(episodes: Sequence[dict]) -> dict[tuple[str, int], dict[str, float]]:
+    """``(label, training seed)`` → the :data:`SCORES` of that run on the unperturbed grid."""
+    cells: dict[tuple[str, int], dict[tuple[float, float], float]] = defaultdict(dict)
+    for r in episodes:
+        if r["kind"] == "none":
+            cells[(r["label"], r["seed"])][(r["mass"], r["friction"])] = sum(r["returns"]) / len(r["returns"])
+    scores = {}
+    for key, grid in cells.items():
+        at_nominal_friction = [v for (m, f), v in grid.items() if f == 1.0]
+        scores[key] = {
+            "nominal": grid.get((1.0, 1.0), float("nan")),
+            "grid_mean": sum(grid.values()) / len(grid),
+            "worst_cell": min(grid.values()),
+            "mass_mean": sum(at_nominal_friction) / len(at_nominal_friction)
+            if at_nominal_friction
+            else float("nan"),
+        }
+    return scores
+
+
+def compare_across_seeds(
+    first: Sequence[float], second: Sequence[float], *, num_resamples: int = 10_000, seed: int = 0
+) -> dict[str, Any]:
+    """Difference of mean scores with a percentile-bootstrap 95% interval over runs (unpaired).
+
+    Examples:
+        >>> out = compare_across_seeds([10.0, 11.0, 12.0], [1.0, 2.0, 3.0])
+        >>> out["difference"], out["significant"]
+        (9.0, True)
+        >>> compare_across_seeds([1.0, 5.0, 9.0], [2.0, 6.0, 4.0])["significant"]
+        False
+    """
+    a, b = torch.tensor(list(first), dtype=torch.float64), torch.tensor(list(second), dtype=torch.float64)
+    g = torch.Generator().manual_seed(seed)
+    resampled_a = a[torch.randint(len(a), (num_resamples, len(a)), generator=g)].mean(-1)
+    resampled_b = b[torch.randint(len(b), (num_resamples, len(b)), generator=g)].mean(-1)
+    low, high = (
+        (resampled_a - resampled_b).quantile(torch.tensor([0.025, 0.975], dtype=torch.float64)).tolist()
+    )
+    return {
+        "difference": float(a.mean() - b.mean()),
+        "ci_low": low,
+        "ci_high": high,
+        "n_first": len(a),
+        "n_second": len(b),
+        "significant": not low <= 0.0 <= high,
+    }
+
+
+def compare_paired(
+    episodes: Sequence[dict], first: str, second: str, *, kind: str = "none", num_resamples: int = 10_000
+) -> dict[str, Any] | None:
+    """TorchRL's ``paired_comparison`` over the shared (cell, episode seed) conditions of ``kind`` cells.
+
+    Each algorithm's return in a condition is the mean over its training runs; only the
+    conditions both algorithms were evaluated on are used.
+    """
+    per: dict[str, dict[tuple, list[float]]] = {first: defaultdict(list), second: defaultdict(list)}
+    for r in episodes:
+        if r["label"] in per and r["kind"] == kind:
+            for s, ret in zip(r["seeds"], r["returns"], strict=True):
+                per[r["label"]][(r["mass"], r["friction"], r["level"], s)].append(ret)
+    shared = sorted(set(per[first]) & set(per[second]))
+    if not shared:
+        return None
+    a = torch.tensor([sum(per[first][c]) / len(per[first][c]) for c in shared], dtype=torch.float64)
+    b = torch.tensor([sum(per[second][c]) / len(per[second][c]) for c in shared], dtype=torch.float64)
+    out = paired_comparison(
+        a, b, statistic="mean", num_resamples=num_resamples, generator=torch.Generator().manual_seed(0)
+    )
+    low, high = float(out["ci_low"]), float(out["ci_high"])
+    return {
+        "difference": float(out["estimate"]),
+        "ci_low": low,
+        "ci_high": high,
+        "probability_of_improvement": float(out["probability_of_improvement"]),
+        "conditions": len(shared),
+        "significant": not low <= 0.0 <= high,
+    }
+
+
+def _run_means(rows: Sequence[dict], label: str, **match) -> list[float]:
+    """Each run's mean episode return in the rows of ``label`` whose fields equal ``match``."""
+    return [
+        sum(r["returns"]) / len(r["returns"])
+        for r in rows
+        if r["label"] == label and all(r[k] == v for k, v in match.items())
+    ]
+
+
+def _fmt_ci(stats: dict) -> str:
+    if stats["n"] < 2:
+        return f"{stats['mean']:.0f} (1 run)"
+    return f"{stats['mean']:.0f} [{stats['ci_low']:.0f}, {stats['ci_high']:.0f}]"
+
+
+def _verdict(c: dict) -> str:
+    return "**significant**" if c["significant"] else "not significant"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def _timing_section(training: list[dict], reference: str) -> tuple[str, dict]:
+    by_label = defaultdict(list)
+    for r in training:
+        by_label[r["label"]].append(r)
+    med = {
+        lb: float(torch.tensor([r["sec_per_1k_steps"] for r in rs]).median()) for lb, rs in by_label.items()
+    }
+    rows, data = [], {}
+    for lb in _ordered(by_label):
+        per_1k = sorted(r["sec_per_1k_steps"] for r in by_label[lb])
+        hours = sum(r["train_time_s"] for r in by_label[lb]) / 3600
+        data[lb] = {"sec_per_1k_median": med[lb], "runs": len(per_1k), "train_hours": hours}
+        rows.append(
+            [
+                lb,
+                str(len(per_1k)),
+                f"{med[lb]:.2f} ({per_1k[0]:.2f}–{per_1k[-1]:.2f})",
+                f"{med[lb] / med[reference]:.2f}" if reference in med else "–",
+                f"{med[lb] / med['DDPG']:.2f}" if "DDPG" in med else "–",
+                f"{hours:.2f}",
+            ]
+        )
+    header = ["", "runs", "s / 1k steps, median (range)", f"/ {reference}", "/ DDPG", "CPU-hours in all"]
+    return _table(header, rows), data
+
+
+def write_report(
+    train_dir: str | Path,
+    grid_dir: str | Path,
+    out_dir: str | Path,
+    *,
+    actions_dir: str | Path | None = None,
+    subject: str = "EAR-DDPG",
+    reference: str = "AR-DDPG (1:1)",
+) -> dict[str, Any]:
+    """Writes ``results.md``, ``results.json``, the summaries and plots to ``out_dir``; returns the JSON."""
+    from torchrl_robust.evaluation.plots import (
+        plot_heatmaps,
+        plot_learning_curves,
+        plot_mass_curves,
+        read_summary,
+    )
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sweeps = {"training": train_dir, "mass_friction": grid_dir, "action_perturbation": actions_dir}
+    for name, sweep in sweeps.items():
+        if sweep is not None:
+            write_summary(sweep, plots=False)
+            shutil.copyfile(Path(sweep) / "summary.csv", out / f"summary_{name}.csv")
+
+    training = load_training(train_dir)
+    episodes = load_episodes(grid_dir)
+    actions = load_episodes(actions_dir) if actions_dir is not None else []
+    scores = run_scores(episodes)
+    labels = _ordered({lb for lb, _ in scores})
+    md = ["<!-- generated by python -m torchrl_robust.evaluation.report; do not edit by hand -->\n"]
+
+    timing_md, timing = _timing_section(training, reference)
+    md += ["## Training cost (Table-1 style, from the study's own runs)\n", timing_md, ""]
+    md += ["## Runs\n"]
+    eval_episodes = "/".join(sorted({str(r["eval_episodes"]) for r in training}))
+    md.append(
+        _table(
+            [
+                "",
+                "seed",
+                "frames",
+                "s / 1k steps",
+                f"final eval return ({eval_episodes} episodes)",
+                "under vertex attack",
+            ],
+            [
+                [
+                    r["label"],
+                    str(r["seed"]),
+                    f"{r['frames']:,}",
+                    f"{r['sec_per_1k_steps']:.2f}",
+                    f"{r['final_eval_return']:.0f}",
+                    f"{r['final_eval_return_vertex_adversary']:.0f}"
+                    if r.get("final_eval_return_vertex_adversary") is not None
+                    else "–",
+                ]
+                for lb in _ordered({r["label"] for r in training})
+                for r in sorted((r for r in training if r["label"] == lb), key=lambda r: r["seed"])
+            ],
+        )
+    )
+
+    per_algo: dict[str, dict[str, dict]] = {}
+    for lb in labels:
+        per_algo[lb] = {
+            m: mean_ci([s[m] for (label, _), s in sorted(scores.items()) if label == lb]) for m in SCORES
+        }
+    md += ["", "## Robustness scores per algorithm (mean over runs [95% t-interval over runs])\n"]
+    md.append(
+        _table(
+            ["", "runs", *SCORES],
+            [
+                [lb, str(per_algo[lb]["grid_mean"]["n"]), *(_fmt_ci(per_algo[lb][m]) for m in SCORES)]
+                for lb in labels
+            ],
+        )
+    )
+    md.append("\n" + "; ".join(f"`{k}`: {v}" for k, v in SCORES.items()) + ".")
+
+    masses = sorted({r["mass"] for r in episodes if r["kind"] == "none" and r["friction"] == 1.0})
+    if masses:
+        md += ["", "## Return against body mass at friction × 1 (mean over runs)\n"]
+        rows = []
+        for lb in labels:
+            row = [lb]
+            for m in masses:
+                vals = _run_means(episodes, lb, kind="none", mass=m, friction=1.0)
+                row.append(f"{sum(vals) / len(vals):.0f}" if vals else "–")
+            rows.append(row)
+        md.append(_table(["", *(f"{m:g}" for m in masses)], rows))
+
+    action_stats: dict[str, dict[str, dict]] = defaultdict(dict)
+    if actions:
+        conditions = sorted({(r["kind"], r["level"]) for r in actions}, key=lambda c: (c[0] != "none", c))
+        for lb in _ordered({r["label"] for r in actions}):
+            for kind, level in conditions:
+                vals = _run_means(actions, lb, kind=kind, level=level)
+                action_stats[lb][f"{kind}:{level:g}" if kind != "none" else "none"] = mean_ci(vals)
+        names = list(next(iter(action_stats.values())))
+        md += [
+            "",
+            "## Action perturbations at nominal dynamics (mean over runs [95% t-interval over runs])\n",
+        ]
+        md.append(
+            _table(["", *names], [[lb, *(_fmt_ci(s[n]) for n in names)] for lb, s in action_stats.items()])
+        )
+
+    comparisons = []
+    for other in [lb for lb in labels if lb != subject]:
+        if subject not in labels:
+            break
+        for metric in SCORES:
+            seeds_first = [s[metric] for (lb, _), s in sorted(scores.items()) if lb == subject]
+            seeds_second = [s[metric] for (lb, _), s in sorted(scores.items()) if lb == other]
+            comparisons.append(
+                {
+                    "first": subject,
+                    "second": other,
+                    "metric": metric,
+                    **compare_across_seeds(seeds_first, seeds_second),
+                }
+            )
+    if comparisons:
+        md += [
+            "",
+            f"## {subject} minus each baseline, across training seeds (bootstrap 95% interval over runs)\n",
+        ]
+        md.append(
+            _table(
+                ["", "metric", "difference", "95% interval", "runs", "verdict"],
+                [
+                    [
+                        f"{c['first']} − {c['second']}",
+                        c["metric"],
+                        f"{c['difference']:+.0f}",
+                        f"[{c['ci_low']:+.0f}, {c['ci_high']:+.0f}]",
+                        f"{c['n_first']} vs {c['n_second']}",
+                        _verdict(c),
+                    ]
+                    for c in comparisons
+                ],
+            )
+        )
+    paired = []
+    for other in [lb for lb in labels if lb != subject]:
+        for name, source, kind in (
+            ("mass × friction grid", episodes, "none"),
+            ("vertex attack", actions, "vertex"),
+        ):
+            c = compare_paired(source, subject, other, kind=kind) if source else None
+            if c is not None:
+                paired.append({"first": subject, "second": other, "conditions_of": name, **c})
+    if paired:
+        md += [
+            "",
+            f"## {subject} minus each baseline, paired over shared test conditions "
+            "(TorchRL `paired_comparison`)\n",
+        ]
+        md.append(
+            "Conditions are (cell, episode seed) pairs; each side is the mean over its runs. The interval "
+            "covers evaluation conditions, not training seeds.\n"
+        )
+        md.append(
+            _table(
+                ["", "conditions", "mean difference", "95% interval", "P(first > second)", "verdict"],
+                [
+                    [
+                        f"{c['first']} − {c['second']}",
+                        f"{c['conditions_of']} ({c['conditions']})",
+                        f"{c['difference']:+.0f}",
+                        f"[{c['ci_low']:+.0f}, {c['ci_high']:+.0f}]",
+                        f"{c['probability_of_improvement']:.2f}",
+                        _verdict(c),
+                    ]
+                    for c in paired
+                ],
+            )
+        )
+
+    grid_rows = read_summary(out / "summary_mass_friction.csv")
+    plots = [plot_heatmaps(grid_rows, out), plot_mass_curves(grid_rows, out)]
+    runs_by_label = defaultdict(list)
+    for r in training:
+        runs_by_label[r["label"]].append(Path(r["run_dir"]))
+    plots.append(plot_learning_curves({lb: runs_by_label[lb] for lb in _ordered(runs_by_label)}, out))
+    payload = {
+        "sweeps": {k: None if v is None else str(v) for k, v in sweeps.items()},
+        "timing": timing,
+        "scores": {f"{lb}|seed={seed}": s for (lb, seed), s in sorted(scores.items())},
+        "per_algorithm": per_algo,
+        "action_perturbations": action_stats,
+        "across_seeds": comparisons,
+        "paired": paired,
+        "plots": [p.name for p in plots if p is not None],
+    }
+    (out / "results.md").write_text("\n".join(md) + "\n")
+    (out / "results.json").write_text(json.dumps(payload, indent=1, default=float))
+    return payload
+
+
+def main(argv: list[str] | None = None) -> int:
+    """CLI: see the module docstring."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--train", type=Path, required=True, help="the training sweep folder")
+    parser.add_argument(
+        "--grid", type=Path, required=True, help="the mass × friction evaluation sweep folder"
+    )
+    parser.add_argument("--actions", type=Path, help="the action-perturbation evaluation sweep folder")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--subject", default="EAR-DDPG")
+    parser.add_argument("--reference", default="AR-DDPG (1:1)")
+    args = parser.parse_args(argv)
+    for name in ("train", "grid", "actions"):
+        path = getattr(args, name)
+        if path is not None and not path.is_dir():
+            parser.error(f"--{name} {path} is not a folder")
+    payload = write_report(
+        args.train,
+        args.grid,
+        args.out,
+        actions_dir=args.actions,
+        subject=args.subject,
+        reference=args.reference,
+    )
+    print(f"[torchrl_robust] report -> {args.out / 'results.md'} ({len(payload['scores'])} runs scored)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
