@@ -99,3 +99,18 @@ def test_validation_errors(overrides, match):
     cfg = to_config(_compose(*overrides))
     with pytest.raises(ValueError, match=match):
         validate_config(cfg)
+
+
+def test_basename_resolver_names_an_evaluation_job_after_its_run():
+    from omegaconf import OmegaConf
+
+    from torchrl_robust.config import register_configs
+
+    register_configs()
+    cfg = OmegaConf.create(
+        {
+            "checkpoint": "outputs/study/hopper-v4/3_algo-ear_ddpg__seed-0",
+            "sub": "${trr_basename:${checkpoint}}",
+        }
+    )
+    assert cfg.sub == "3_algo-ear_ddpg__seed-0"

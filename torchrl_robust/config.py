@@ -348,10 +348,17 @@ def _validate_grid(grid: GridConfig) -> None:
 
 
 def register_configs() -> None:
-    """Registers the schema as ``base_config`` in Hydra's ConfigStore, and the ``trr_dirname`` resolver."""
+    """Registers the schema as ``base_config`` in Hydra's ConfigStore, and the ``trr_*`` resolvers.
+
+    ``${trr_basename:<path>}`` is a path's last component, e.g. for one evaluation job
+    per run named after the run: ``hydra.sweep.subdir='${trr_basename:${checkpoint}}'``
+    (stable when the list of runs grows, unlike the job number).
+    """
     ConfigStore.instance().store(name="base_config", node=Config)
     if not OmegaConf.has_resolver("trr_dirname"):
         OmegaConf.register_new_resolver("trr_dirname", short_dirname)
+    if not OmegaConf.has_resolver("trr_basename"):
+        OmegaConf.register_new_resolver("trr_basename", lambda path: Path(str(path)).name)
     if not OmegaConf.has_resolver("trr_run_dir"):
         OmegaConf.register_new_resolver("trr_run_dir", run_dir_name)
 

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Reproduces docs/results/hopper-v4/: bash docs/results/hopper-v4/reproduce.sh [train|eval|report|all]
+# Every stage resumes: after an interruption, rerun the same command. Training runs continue from
+# their last checkpoint (finished ones are skipped); evaluation jobs whose grid.json answers the same
+# grid on the same checkpoint are skipped; only finished training runs are evaluated.
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+STUDY=outputs/study/hopper-v4        # fixed in conf/sweep/hopper_study.yaml
+EVAL=outputs/study/hopper-v4-eval
+export WANDB_MODE="${WANDB_MODE:-disabled}"
+stage="${1:-all}"
+
+if [[ $stage == train || $stage == all ]]; then
+  # 4 algorithms x 3 seeds, 300k frames each, 2 jobs at a time
+  python run.py +sweep=hopper_study hydra/launcher=local logger=csv
+fi
+
+if [[ $stage == eval || $stage == all ]]; then
+  runs=$(python - "$STUDY" <<'PY'
+import json, sys
+from pathlib import Path
+done = [p.parent for p in sorted(Path(sys.argv[1]).glob("*/result.json"))
+        if json.loads(p.read_text()).get("status") == "complete"]
+print(",".join(str(p) for p in done))
+PY
+)
+  if [[ -z $runs ]]; then echo "no finished training run under $STUDY yet" >&2; exit 1; fi
+  # one job per run, named after it (stable as more runs finish); one process per job
+  for sweep in mass_friction action_perturbation; do
+    python run.py -m "+sweep=$sweep" hydra/launcher=local grid.workers=1 "checkpoint=$runs" \
+      "hydra.sweep.dir=$EVAL/$sweep" 'hydra.sweep.subdir=${trr_basename:${checkpoint}}'
+  done
+fi
+
+if [[ $stage == report || $stage == all ]]; then
+  python -m torchrl_robust.evaluation.report --train "$STUDY" --grid "$EVAL/mass_friction" \
+    --actions "$EVAL/action_perturbation" --out docs/results/hopper-v4
+fi
