@@ -56,6 +56,7 @@ class HandwrittenDDPG:
         self.update = torch.compile(self._update) if compile else self._update
         for _ in range(warmup):
             self._env_step(random=True)
+        self.advance(50)  # untimed first updates (and compilation), as the trainer cases' warm-up
 
     def _act(self, obs):
         scaled = (self.actor(obs) + 1) / 2 * (self.high - self.low) + self.low

@@ -10,6 +10,11 @@ alike. A hand-written PyTorch DDPG loop with the same nets, batch and optimiser
 ("floor") runs in the same rounds. Prints a table of seconds per 1,000 steps
 (median and range over rounds), ratios to AR-DDPG(1:1, extra) and to DDPG, and
 the update share; writes the same as JSON.
+
+``--compile default|reduce-overhead`` adds a compiled twin of every case (``<case>+compiled``:
+the trainer's ``compile=<mode>``, ``torch.compile`` of the hand-written update for the
+floor), timed in the same rounds, with its ratio to the eager case; ``reduce-overhead``
+replays CUDA graphs on ``--device cuda``. Compilation happens in the warm-up.
 """
 
 from __future__ import annotations
@@ -44,13 +49,19 @@ CASES = {
 }
 
 
+def _twin(reference: str, case: str) -> str:
+    """``reference`` in the mode of ``case``: ``ddpg`` for ``ear``, ``ddpg+compiled`` for ``ear+compiled``."""
+    return reference + case[len(case.partition("+")[0]) :]
+
+
 class TrainerCase:
     """A real trainer advanced a few learning frames at a time."""
 
-    def __init__(self, overrides: list[str], args, workdir: Path) -> None:
+    def __init__(self, overrides: list[str], args, workdir: Path, compile_mode: str = "none") -> None:
         cfg = compose_config(
             [
                 *overrides,
+                f"compile={compile_mode}",
                 f"env={args.env}",
                 f"device={args.device}",
                 f"threads={args.threads}",
@@ -89,21 +100,33 @@ def main() -> None:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--cases", default=",".join([*CASES, "floor"]))
-    parser.add_argument("--compile", action="store_true", help="torch.compile the hand-written update")
+    parser.add_argument(
+        "--compile",
+        default="none",
+        choices=["none", "default", "reduce-overhead"],
+        help="also time a compiled twin of every case (reduce-overhead: CUDA graphs on cuda)",
+    )
     parser.add_argument("--override", action="append", default=[], help="extra Hydra override (repeatable)")
     parser.add_argument("--out", type=Path, default=None, help="JSON output path")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    names = args.cases.split(",")
+    base_names = args.cases.split(",")
+    unknown = [n for n in base_names if n != "floor" and n not in CASES]
+    if unknown:
+        parser.error(f"unknown case(s) {unknown}; choose from {[*CASES, 'floor']}")
+    compiled = args.compile != "none"
+    names = [v for n in base_names for v in ([n, f"{n}+compiled"] if compiled else [n])]
     work = Path(tempfile.mkdtemp(prefix="train_speed_"))
     cases = {}
     for name in names:
-        if name == "floor":
+        base, _, twin = name.partition("+")
+        mode = args.compile if twin else "none"
+        if base == "floor":
             cases[name] = HandwrittenDDPG(
-                args.env, device=args.device, compile=args.compile, warmup=args.warmup
+                args.env, device=args.device, compile=mode != "none", warmup=args.warmup
             )
         else:
-            cases[name] = TrainerCase(CASES[name], args, work / name)
+            cases[name] = TrainerCase(CASES[base], args, work / name, compile_mode=mode)
     times = {n: [] for n in names}
     update_share = {n: [] for n in names}
     for _ in range(args.rounds):
@@ -123,9 +146,13 @@ def main() -> None:
                 "sec_per_1k_min": min(times[n]),
                 "sec_per_1k_max": max(times[n]),
                 "rounds": times[n],
-                "ratio_to_ar_1_extra": median[n] / median["ar_1_extra"] if "ar_1_extra" in median else None,
-                "ratio_to_ddpg": median[n] / median["ddpg"] if "ddpg" in median else None,
+                # a compiled case is compared with the compiled references
+                "ratio_to_ar_1_extra": median[n] / median[ar]
+                if (ar := _twin("ar_1_extra", n)) in median
+                else None,
+                "ratio_to_ddpg": median[n] / median[dd] if (dd := _twin("ddpg", n)) in median else None,
                 "update_share": statistics.median(update_share[n]),
+                "ratio_to_eager": median[n] / median[n.partition("+")[0]] if "+" in n else None,
             }
         )
     meta = {
@@ -138,19 +165,24 @@ def main() -> None:
         "torch": torch.__version__,
         "cuda": torch.cuda.get_device_name() if args.device == "cuda" else None,
         "overrides": args.override,
+        "compile": args.compile,
     }
     print(
         f"{args.env} on {meta['device']} ({meta['machine']}, {args.threads} thread(s)), "
         f"{args.rounds} rounds x {args.frames_per_round} frames"
     )
-    print(f"{'case':18s} {'s/1k med':>9s} {'range':>15s} {'/AR1:1':>7s} {'/DDPG':>7s} {'update':>7s}")
+    print(
+        f"{'case':22s} {'s/1k med':>9s} {'range':>15s} {'/AR1:1':>7s} {'/DDPG':>7s} {'update':>7s}"
+        + (f" {'/eager':>7s}" if compiled else "")
+    )
     for r in rows:
         ar = f"{r['ratio_to_ar_1_extra']:.2f}" if r["ratio_to_ar_1_extra"] else "-"
         dd = f"{r['ratio_to_ddpg']:.2f}" if r["ratio_to_ddpg"] else "-"
+        eager = f"{r['ratio_to_eager']:.2f}" if r["ratio_to_eager"] else "-"
         print(
-            f"{r['case']:18s} {r['sec_per_1k_median']:9.2f} "
+            f"{r['case']:22s} {r['sec_per_1k_median']:9.2f} "
             f"{r['sec_per_1k_min']:7.2f}-{r['sec_per_1k_max']:<7.2f}"
-            f" {ar:>7s} {dd:>7s} {r['update_share']:7.0%}"
+            f" {ar:>7s} {dd:>7s} {r['update_share']:7.0%}" + (f" {eager:>7s}" if compiled else "")
         )
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -6,7 +6,8 @@ Critic: the trainer's default (400-300 SiLU MLP) on a random observation of
 Hopper's size. Each configuration runs in a fresh subprocess so its peak RSS
 (``VmHWM`` after resetting it via ``/proc/self/clear_refs``) is its own; times are
 the median over repeats after a warm-up call. One critic forward at the same
-batch is timed beside it for scale.
+batch is timed beside it for scale. With ``--device cuda`` the times are synchronised
+and the peak is the CUDA allocator's (``torch.cuda.max_memory_allocated``).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ def _reset_peak() -> None:
         pass
 
 
-def measure(n: int, batch: int, search: str, repeats: int, factored: str) -> dict:
+def measure(n: int, batch: int, search: str, repeats: int, factored: str, device: str = "cpu") -> dict:
     import torch
     from tensordict import TensorDict
     from torchrl.data import Bounded
@@ -45,28 +46,37 @@ def measure(n: int, batch: int, search: str, repeats: int, factored: str) -> dic
     from torchrl_robust.trainers.factories import make_critic
 
     torch.set_num_threads(1)
+    cuda = device.startswith("cuda")
+    sync = torch.cuda.synchronize if cuda else (lambda: None)
     critic = make_critic(NetworkConfig())
     spec = Bounded(-torch.ones(n), torch.ones(n))
     td = TensorDict({"observation": torch.randn(batch, 11), "action": spec.rand((batch,))}, [batch])
-    critic(td.clone())
+    critic(td.clone())  # materialise the lazy layers, then move
+    critic, spec, td = critic.to(device), spec.to(device), td.to(device)
     fac = None if factored == "auto" else factored == "on"
     adv = VertexAdversaryModule(critic, spec, 0.1, search, max_vertices=2**17, factored=fac)
     adv(td.clone())
     with torch.no_grad():
         critic(td.clone())
+    sync()
     _reset_peak()
     base = _peak_rss_mb()
+    if cuda:
+        torch.cuda.reset_peak_memory_stats()
+        base = torch.cuda.memory_allocated() / 2**20
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
         adv(td.clone())
+        sync()
         times.append(time.perf_counter() - t)
-    peak = _peak_rss_mb() - base
+    peak = (torch.cuda.max_memory_allocated() / 2**20 if cuda else _peak_rss_mb()) - base
     fwd = []
     with torch.no_grad():
         for _ in range(max(3, repeats)):
             t = time.perf_counter()
             critic(td.clone())
+            sync()
             fwd.append(time.perf_counter() - t)
     return {
         "N": n,
@@ -76,7 +86,8 @@ def measure(n: int, batch: int, search: str, repeats: int, factored: str) -> dic
         "factored": adv.factored,
         "ms_per_call": 1e3 * statistics.median(times),
         "critic_forward_ms": 1e3 * statistics.median(fwd),
-        "peak_extra_rss_mb": peak,
+        "peak_extra_rss_mb": peak,  # CUDA allocator peak on a CUDA device
+        "device": device,
     }
 
 
@@ -87,12 +98,13 @@ def main() -> None:
     parser.add_argument("--searches", default="exhaustive,sign")
     parser.add_argument("--factored", default="auto", choices=["auto", "on", "off"])
     parser.add_argument("--max-exhaustive", type=int, default=12, help="skip exhaustive above this N")
+    parser.add_argument("--device", default="cpu")
     parser.add_argument("--out", type=Path, default=None)
     parser.add_argument("--_one", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args._one:
         n, batch, search, repeats = args._one.split(":")
-        print(json.dumps(measure(int(n), int(batch), search, int(repeats), args.factored)))
+        print(json.dumps(measure(int(n), int(batch), search, int(repeats), args.factored, args.device)))
         return
     rows = []
     for n in map(int, args.dims.split(",")):
@@ -106,6 +118,8 @@ def main() -> None:
                     __file__,
                     "--factored",
                     args.factored,
+                    "--device",
+                    args.device,
                     "--_one",
                     f"{n}:{batch}:{search}:{repeats}",
                 ]

@@ -73,6 +73,7 @@ def test_compose_errors(override, match):
     ("overrides", "match"),
     [
         (["alpha=1.5"], r"alpha=1.5 is outside \[0, 1\]"),
+        (["compile=max"], r"compile='max' is not one of \['none', 'default', 'reduce-overhead'\]"),
         (["alpha=-0.1"], r"alpha=-0.1 is outside"),
         (["algo=ar_ddpg", "algo.update_ratio=0"], "algo.update_ratio=0 must be >= 1"),
         (["env.name=NoSuchEnv-v0"], "env.name='NoSuchEnv-v0' is not a registered gymnasium env"),

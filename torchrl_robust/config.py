@@ -44,6 +44,7 @@ __all__ = [
 
 ALGORITHMS = ("ddpg", "ar_ddpg", "ear_ddpg")
 SCHEDULES = ("alternate", "extra")
+COMPILE_MODES = ("none", "default", "reduce-overhead")
 ACTIVATIONS = ("relu", "tanh", "silu", "elu")
 
 
@@ -252,6 +253,9 @@ class Config:
         device: ``cpu``, ``cuda`` or ``auto`` (cuda when available).
         resume: continue from the run directory's last checkpoint if there is one.
         threads: torch intra-op threads (``0``: leave torch's default).
+        compile: ``torch.compile`` the update's loss computation (forward and backward);
+            the optimiser steps stay eager. ``none`` (default), ``default``, or
+            ``reduce-overhead`` (which adds CUDA graphs on a CUDA device).
         checkpoint: a run directory (or a folder of them) to evaluate on ``grid``
             instead of training.
     """
@@ -261,6 +265,7 @@ class Config:
     device: str = "cpu"
     resume: bool = True
     threads: int = 1
+    compile: str = "none"
     checkpoint: str | None = None
     grid: GridConfig = field(default_factory=GridConfig)
     algo: AlgoConfig = field(default_factory=AlgoConfig)
@@ -383,7 +388,7 @@ def run_dir_name(checkpoint: str | None, env: str, algo: str, overrides: str) ->
 
 
 # Keys that may change between a run and its resume: they do not change what is trained.
-RESUMABLE_KEYS = ("resume", "device", "threads", "logger", "checkpoint", "grid")
+RESUMABLE_KEYS = ("resume", "device", "threads", "compile", "logger", "checkpoint", "grid")
 
 
 def config_differences(saved: dict, current: dict, prefix: str = "") -> list[str]:
@@ -417,6 +422,7 @@ def validate_config(cfg: Config) -> None:
     from torchrl_robust.modules.mixing import check_alpha
 
     check_alpha(cfg.alpha, "alpha")
+    _choice(cfg.compile, COMPILE_MODES, "compile")
     _choice(cfg.algo.name, ALGORITHMS, "algo.name")
     _choice(cfg.algo.schedule, SCHEDULES, "algo.schedule")
     _choice(cfg.algo.search, SEARCH_STRATEGIES, "algo.search")

@@ -150,6 +150,13 @@ class Trainer:
         self.log_acc: dict[str, list[float]] = {}
         self.last_sample: TensorDictBase | None = None
         self._set_alpha(training_alpha(cfg, 0))  # env and losses agree from the first frame
+        # compiled: one graph per (update_actor, update_adversary) pattern the schedule uses;
+        # "reduce-overhead" replays it as a CUDA graph on CUDA (plain compile on CPU)
+        self._compute_losses = (
+            self._losses
+            if cfg.compile == "none"
+            else torch.compile(self._losses, mode=None if cfg.compile == "default" else cfg.compile)
+        )
 
     def _mixed_noise(self) -> float:
         exp = self.cfg.exploration
@@ -201,13 +208,10 @@ class Trainer:
         if self.adversary_loss is not None:
             self.adversary_loss.alpha = alpha
 
-    def update(self, sample: TensorDictBase) -> dict[str, torch.Tensor]:
-        """One gradient step: critic always, players as the schedule says."""
-        if self.cfg.env.reward_scale != 1.0:
-            sample.set(("next", "reward"), sample.get(("next", "reward")) * self.cfg.env.reward_scale)
-        update_actor, update_adversary = self.schedule.players(self.state.updates)
-        for opt in self.optimisers.values():
-            opt.zero_grad(set_to_none=True)
+    def _losses(
+        self, sample: TensorDictBase, update_actor: bool, update_adversary: bool
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """The summed loss of the players updated at this step, and its detached parts."""
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             loss_value, meta = self.loss.loss_value(sample)
             total = loss_value
@@ -220,6 +224,16 @@ class Trainer:
                 loss_adversary, _ = self.adversary_loss.adversary_loss(sample)
                 total = total + loss_adversary
                 out["loss_adversary"] = loss_adversary.detach()
+        return total, out
+
+    def update(self, sample: TensorDictBase) -> dict[str, torch.Tensor]:
+        """One gradient step: critic always, players as the schedule says."""
+        if self.cfg.env.reward_scale != 1.0:
+            sample.set(("next", "reward"), sample.get(("next", "reward")) * self.cfg.env.reward_scale)
+        update_actor, update_adversary = self.schedule.players(self.state.updates)
+        for opt in self.optimisers.values():
+            opt.zero_grad(set_to_none=True)
+        total, out = self._compute_losses(sample, update_actor, update_adversary)
         total.backward()
         self.optimisers["critic"].step()
         self.state.critic_updates += 1

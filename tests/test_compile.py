@@ -1,0 +1,32 @@
+"""``compile=default``: the trainer's compiled update computes what the eager one does (CPU)."""
+
+import tempfile
+from pathlib import Path
+
+import torch
+
+from torchrl_robust.config import compose_config
+from torchrl_robust.trainers.trainer import Trainer
+
+SMALL = ["network.actor_cells=[32,32]", "network.critic_cells=[32,32]", "optim.batch_size=16", "logger=none"]
+
+
+def test_compiled_ear_ddpg_update_matches_eager():
+    """EAR-DDPG is the hardest case: the vertex search runs inside the compiled loss."""
+    eager = Trainer(compose_config(["algo=ear_ddpg", *SMALL]), Path(tempfile.mkdtemp()))
+    compiled = Trainer(compose_config(["algo=ear_ddpg", "compile=default", *SMALL]), Path(tempfile.mkdtemp()))
+    compiled.loss.load_state_dict(eager.loss.state_dict())  # same networks and targets
+    assert compiled._compute_losses is not compiled._losses  # really compiled
+    data = eager.env.rollout(64, break_when_any_done=False).reshape(-1)
+    before = [p.detach().clone() for p in eager.loss.parameters()]
+    for step in range(3):
+        idx = torch.randint(0, 64, (16,), generator=torch.Generator().manual_seed(step))
+        out_eager, out_compiled = eager.update(data[idx].clone()), compiled.update(data[idx].clone())
+        for key in ("loss_value", "loss_actor", "q_pred"):
+            torch.testing.assert_close(out_compiled[key], out_eager[key], rtol=1e-4, atol=1e-6)
+    for p_eager, p_compiled in zip(eager.loss.parameters(), compiled.loss.parameters(), strict=True):
+        torch.testing.assert_close(p_compiled, p_eager, rtol=1e-4, atol=1e-6)
+    assert any(
+        not torch.equal(p, p0) for p, p0 in zip(eager.loss.parameters(), before)
+    )  # the steps moved them
+    assert compiled.state.actor_updates == eager.state.actor_updates == 3
