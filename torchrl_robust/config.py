@@ -356,7 +356,7 @@ def register_configs() -> None:
     """Registers the schema as ``base_config`` in Hydra's ConfigStore, and the ``trr_*`` resolvers.
 
     ``${trr_basename:<path>}`` is a path's last component, e.g. for one evaluation job
-    per run named after the run: ``hydra.sweep.subdir='${trr_basename:${checkpoint}}'``
+    per run named after the run: ``'hydra.sweep.subdir="${trr_basename:${checkpoint}}"'``
     (stable when the list of runs grows, unlike the job number).
     """
     ConfigStore.instance().store(name="base_config", node=Config)

@@ -28,7 +28,7 @@ PY
   # one job per run, named after it (stable as more runs finish); one process per job
   for sweep in mass_friction action_perturbation; do
     python run.py -m "+sweep=$sweep" hydra/launcher=local grid.workers=1 "checkpoint=$runs" \
-      "hydra.sweep.dir=$EVAL/$sweep" 'hydra.sweep.subdir=${trr_basename:${checkpoint}}'
+      "hydra.sweep.dir=$EVAL/$sweep" 'hydra.sweep.subdir="${trr_basename:${checkpoint}}"'
   done
 fi
 
