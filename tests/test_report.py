@@ -42,6 +42,44 @@ def study(tmp_path_factory):
     return root
 
 
+def test_reproduce_script_evaluates_finished_runs_once_and_reports(study, tmp_path):
+    """docs/results/hopper-v4/reproduce.sh's eval and report stages on the tiny sweep, run twice."""
+    script = ROOT / "docs" / "results" / "hopper-v4" / "reproduce.sh"
+    env = {
+        **os.environ,
+        "WANDB_MODE": "disabled",
+        "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}",
+        "STUDY": str(study / "train"),
+        "EVAL": str(tmp_path / "eval"),
+        "REPORT": str(tmp_path / "report"),
+        "EVAL_OVERRIDES": "grid.masses=[0.5,1.0] grid.frictions=[1.0] grid.episodes=2 "
+        "grid.perturbations=[none,vertex:0.1]",
+    }
+    # an unfinished run is not evaluated: drop one run's result.json (as if it were still training)
+    unfinished = sorted((study / "train").glob("*/result.json"))[-1]
+    saved = unfinished.read_text()
+    unfinished.unlink()
+    try:
+        first = subprocess.run(
+            ["bash", str(script), "eval"], env=env, capture_output=True, text=True, timeout=900
+        )
+        assert first.returncode == 0, first.stdout[-2000:] + first.stderr[-3000:]
+        jobs = sorted(p.parent.name for p in (tmp_path / "eval" / "mass_friction").glob("*/grid.json"))
+        assert len(jobs) == 3 and unfinished.parent.name not in jobs  # named after the runs
+    finally:
+        unfinished.write_text(saved)
+    second = subprocess.run(
+        ["bash", str(script), "eval"], env=env, capture_output=True, text=True, timeout=900
+    )
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert second.stdout.count("already evaluated (resume)") == 2 * 3  # both sweeps: only the new run is done
+    report = subprocess.run(
+        ["bash", str(script), "report"], env=env, capture_output=True, text=True, timeout=900
+    )
+    assert report.returncode == 0, report.stderr[-3000:]
+    assert "4 runs scored" in report.stdout and (tmp_path / "report" / "results.md").exists()
+
+
 def test_report_scores_every_run_from_its_episodes(study):
     results = json.loads((study / "report" / "results.json").read_text())
     assert sorted(results["scores"]) == [f"{a}|seed={s}" for a in ("DDPG", "EAR-DDPG") for s in (0, 1)]

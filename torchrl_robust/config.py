@@ -14,6 +14,7 @@ comparison measures the algorithm and nothing else.
 from __future__ import annotations
 
 import hashlib
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -278,20 +279,26 @@ class Config:
 
 
 def short_dirname(name: str, max_len: int = 96) -> str:
-    """A folder name for a job: ``name`` itself when short, else a prefix plus a stable hash.
+    """A folder name for a job: ``name`` made safe for Hydra and shells, shortened with a stable hash.
 
     Used as the ``${trr_dirname:...}`` resolver on ``hydra.job.override_dirname``:
-    file names are limited to 255 bytes, and long override lists exceed that.
+    file names are limited to 255 bytes, and long override lists exceed that. Hydra's
+    override syntax (``[``, ``]``, ``,``, ``=``, ``:``, quotes, braces, spaces) is
+    taken out, so that the folder can be passed back as ``checkpoint=<folder>`` or
+    swept over (``checkpoint=<a>,<b>``) unquoted.
 
     Examples:
-        >>> short_dirname("algo=ddpg,seed=0")
-        'algo=ddpg,seed=0'
+        >>> short_dirname("algo-ddpg__seed-0")
+        'algo-ddpg__seed-0'
+        >>> short_dirname("network.actor_cells-[64,64]__grid.perturbations-[vertex:0.1]")
+        'network.actor_cells-64_64__grid.perturbations-vertex-0.1'
         >>> len(short_dirname("x" * 400)) <= 96
         True
     """
     if not name:
         return "default"
     name = name.replace("/", "_")  # override values may be paths
+    name = re.sub(r"[\[\]{}()'\" ]", "", name).replace(",", "_").replace(":", "-").replace("=", "-")
     if len(name) <= max_len:
         return name
     digest = hashlib.sha1(name.encode()).hexdigest()[:10]

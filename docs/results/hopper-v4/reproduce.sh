@@ -5,8 +5,11 @@
 # grid on the same checkpoint are skipped; only finished training runs are evaluated.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-STUDY=outputs/study/hopper-v4        # fixed in conf/sweep/hopper_study.yaml
-EVAL=outputs/study/hopper-v4-eval
+STUDY="${STUDY:-outputs/study/hopper-v4}"    # the training sweep (fixed in conf/sweep/hopper_study.yaml)
+EVAL="${EVAL:-outputs/study/hopper-v4-eval}"  # the evaluation sweeps
+REPORT="${REPORT:-docs/results/hopper-v4}"
+# extra Hydra overrides for the evaluation jobs (the tests shrink the grids with it)
+read -r -a EVAL_ARGS <<< "${EVAL_OVERRIDES:-}"
 export WANDB_MODE="${WANDB_MODE:-disabled}"
 stage="${1:-all}"
 
@@ -28,11 +31,11 @@ PY
   # one job per run, named after it (stable as more runs finish); one process per job
   for sweep in mass_friction action_perturbation; do
     python run.py -m "+sweep=$sweep" hydra/launcher=local grid.workers=1 "checkpoint=$runs" \
-      "hydra.sweep.dir=$EVAL/$sweep" 'hydra.sweep.subdir="${trr_basename:${checkpoint}}"'
+      "hydra.sweep.dir=$EVAL/$sweep" 'hydra.sweep.subdir="${trr_basename:${checkpoint}}"' "${EVAL_ARGS[@]}"
   done
 fi
 
 if [[ $stage == report || $stage == all ]]; then
   python -m torchrl_robust.evaluation.report --train "$STUDY" --grid "$EVAL/mass_friction" \
-    --actions "$EVAL/action_perturbation" --out docs/results/hopper-v4
+    --actions "$EVAL/action_perturbation" --out "$REPORT"
 fi
