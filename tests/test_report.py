@@ -91,14 +91,20 @@ def test_report_scores_every_run_from_its_episodes(study):
     score = results["scores"]["EAR-DDPG|seed=0"]
     assert score["grid_mean"] == pytest.approx(sum(means.values()) / 4)
     assert score["worst_cell"] == pytest.approx(min(means.values()))
-    assert score["nominal"] == pytest.approx(means[(1.0, 1.0)])
     assert score["mass_mean"] == pytest.approx((means[(0.5, 1.0)] + means[(1.0, 1.0)]) / 2)
+    # nominal and attacked come from the action-perturbation sweep
+    (actions_job,) = [p.parent for p in (study / "actions").glob("*/grid.json")]
+    runs = json.loads((actions_job / "grid.json").read_text())["runs"]
+    cells = next(r for r in runs if r["run"]["algo"] == "ear_ddpg" and r["run"]["seed"] == 0)["rows"]
+    by_kind = {c["kind"]: sum(c["returns"]) / 2 for c in cells}
+    assert score["nominal"] == pytest.approx(by_kind["none"])
+    assert score["attacked"] == pytest.approx(by_kind["vertex"])  # vertex:0.1 = the training α
 
 
 def test_report_comparisons_tables_and_plots(study):
     out = study / "report"
     results = json.loads((out / "results.json").read_text())
-    assert len(results["across_seeds"]) == 4  # EAR-DDPG − DDPG on each score
+    assert len(results["across_seeds"]) == 5  # EAR-DDPG − DDPG on each score
     assert {(c["n_first"], c["n_second"]) for c in results["across_seeds"]} == {(2, 2)}
     conditions = {c["conditions_of"]: c["conditions"] for c in results["paired"]}
     assert conditions == {"mass × friction grid": 4 * 2, "vertex attack": 1 * 2}

@@ -8,7 +8,6 @@ from torchrl_robust.evaluation.grid import (
     parse_perturbation,
 )
 from torchrl_robust.evaluation.job import find_runs, run_grid_job
-from torchrl_robust.evaluation.report import compare_across_seeds, compare_paired, write_report
 from torchrl_robust.evaluation.stats import mean_ci
 from torchrl_robust.evaluation.summary import SummaryCallback, algo_label, collect_rows, write_summary
 
@@ -29,3 +28,14 @@ __all__ = [
     "write_report",
     "write_summary",
 ]
+
+_REPORT = ("compare_across_seeds", "compare_paired", "write_report")
+
+
+def __getattr__(name: str):
+    # lazy, so that ``python -m torchrl_robust.evaluation.report`` does not import the module twice
+    if name in _REPORT:
+        from torchrl_robust.evaluation import report
+
+        return getattr(report, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
