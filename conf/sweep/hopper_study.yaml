@@ -10,11 +10,14 @@ hydra:
   mode: MULTIRUN
   sweep:
     dir: outputs/study/hopper-v4
+    # no job number in the folder: a run keeps its folder (and resumes) whatever the sweep order
+    subdir: ${trr_dirname:${hydra:job.override_dirname}}
   sweeper:
     params:
-      # seed-major, so that an interrupted study has whole seeds of all four algorithms
+      # seed-major, so that an interrupted study has whole seeds; within a seed the two algorithms
+      # the question is about first
       seed: 0,1,2
-      algo: ddpg,ar_ddpg_10,ar_ddpg,ear_ddpg
+      algo: ar_ddpg,ear_ddpg,ddpg,ar_ddpg_10
 network:
   actor_cells: [64, 64]
   critic_cells: [64, 64]
