@@ -107,12 +107,12 @@ def test_report_comparisons_tables_and_plots(study):
     assert len(results["across_seeds"]) == 5  # EAR-DDPG − DDPG on each score
     assert {(c["n_first"], c["n_second"]) for c in results["across_seeds"]} == {(2, 2)}
     conditions = {c["conditions_of"]: c["conditions"] for c in results["paired"]}
-    assert conditions == {"mass × friction grid": 4 * 2, "vertex attack": 1 * 2}
+    assert conditions == {"mass × friction grid": 4 * 2, "vertex attacks": 1 * 2}
     assert set(results["timing"]) == {"DDPG", "EAR-DDPG"}
     md = (out / "results.md").read_text()
     for heading in ("Training cost", "Robustness scores", "Return against body mass", "Action perturbations"):
         assert heading in md
-    verdicts = md.count("| not significant |") + md.count("| **significant** |")
+    verdicts = sum(md.count(f"| {v} |") for v in ("not significant", "**significant**", "no verdict (1 run)"))
     assert verdicts == len(results["across_seeds"]) + len(results["paired"])
     for name in ("summary_training.csv", "summary_mass_friction.csv", "summary_action_perturbation.csv",
                  "heatmaps.png", "mass_curves.png", "learning_curves.png"):  # fmt: skip

@@ -141,12 +141,17 @@ def compare_across_seeds(
 ) -> dict[str, Any]:
     """Difference of mean scores with a percentile-bootstrap 95% interval over runs (unpaired).
 
+    ``significant`` is ``None`` (no verdict) unless both sides have at least 2 runs:
+    resampling one run gives a zero-width interval that says nothing.
+
     Examples:
         >>> out = compare_across_seeds([10.0, 11.0, 12.0], [1.0, 2.0, 3.0])
         >>> out["difference"], out["significant"]
         (9.0, True)
         >>> compare_across_seeds([1.0, 5.0, 9.0], [2.0, 6.0, 4.0])["significant"]
         False
+        >>> compare_across_seeds([1.0], [2.0, 3.0])["significant"] is None
+        True
     """
     a, b = torch.tensor(list(first), dtype=torch.float64), torch.tensor(list(second), dtype=torch.float64)
     g = torch.Generator().manual_seed(seed)
@@ -161,7 +166,7 @@ def compare_across_seeds(
         "ci_high": high,
         "n_first": len(a),
         "n_second": len(b),
-        "significant": not low <= 0.0 <= high,
+        "significant": (not low <= 0.0 <= high) if min(len(a), len(b)) >= 2 else None,
     }
 
 
@@ -213,6 +218,8 @@ def _fmt_ci(stats: dict) -> str:
 
 
 def _verdict(c: dict) -> str:
+    if c["significant"] is None:
+        return "no verdict (1 run)"
     return "**significant**" if c["significant"] else "not significant"
 
 
@@ -397,7 +404,7 @@ def write_report(
     for other in [lb for lb in labels if lb != subject]:
         for name, source, kind in (
             ("mass × friction grid", episodes, "none"),
-            ("vertex attack", actions, "vertex"),
+            ("vertex attacks", actions, "vertex"),
         ):
             c = compare_paired(source, subject, other, kind=kind) if source else None
             if c is not None:
