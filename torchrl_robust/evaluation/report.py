@@ -254,6 +254,117 @@ def _timing_section(training: list[dict], reference: str) -> tuple[str, dict]:
     return _table(header, rows), data
 
 
+def _runs_table(training: list[dict]) -> str:
+    episodes = "/".join(sorted({str(r["eval_episodes"]) for r in training}))
+    rows = []
+    for lb in _ordered({r["label"] for r in training}):
+        for r in sorted((r for r in training if r["label"] == lb), key=lambda r: r["seed"]):
+            attacked = r.get("final_eval_return_vertex_adversary")
+            rows.append(
+                [
+                    r["label"],
+                    str(r["seed"]),
+                    f"{r['frames']:,}",
+                    f"{r['sec_per_1k_steps']:.2f}",
+                    f"{r['final_eval_return']:.0f}",
+                    "–" if attacked is None else f"{attacked:.0f}",
+                ]
+            )
+    header = [
+        "",
+        "seed",
+        "frames",
+        "s / 1k steps",
+        f"final eval return ({episodes} episodes)",
+        "under vertex attack",
+    ]
+    return _table(header, rows)
+
+
+def _per_algorithm(scores: dict, labels: list[str], metrics: list[str]) -> dict[str, dict[str, dict]]:
+    return {
+        lb: {m: mean_ci([s[m] for (label, _), s in sorted(scores.items()) if label == lb]) for m in metrics}
+        for lb in labels
+    }
+
+
+def _mass_table(episodes: list[dict], labels: list[str]) -> str | None:
+    masses = sorted({r["mass"] for r in episodes if r["kind"] == "none" and r["friction"] == 1.0})
+    if not masses:
+        return None
+    rows = []
+    for lb in labels:
+        means = [_run_means(episodes, lb, kind="none", mass=m, friction=1.0) for m in masses]
+        rows.append([lb, *(f"{sum(v) / len(v):.0f}" if v else "–" for v in means)])
+    return _table(["", *(f"{m:g}" for m in masses)], rows)
+
+
+def _action_stats(actions: list[dict]) -> dict[str, dict[str, dict]]:
+    conditions = sorted({(r["kind"], r["level"]) for r in actions}, key=lambda c: (c[0] != "none", c))
+    stats: dict[str, dict[str, dict]] = defaultdict(dict)
+    for lb in _ordered({r["label"] for r in actions}):
+        for kind, level in conditions:
+            name = f"{kind}:{level:g}" if kind != "none" else "none"
+            stats[lb][name] = mean_ci(_run_means(actions, lb, kind=kind, level=level))
+    return stats
+
+
+def _across_seeds(scores: dict, labels: list[str], metrics: list[str], subject: str) -> list[dict]:
+    def per_run(label: str, metric: str) -> list[float]:
+        return [s[metric] for (lb, _), s in sorted(scores.items()) if lb == label]
+
+    if subject not in labels:
+        return []
+    return [
+        {
+            "first": subject,
+            "second": other,
+            "metric": m,
+            **compare_across_seeds(per_run(subject, m), per_run(other, m)),
+        }
+        for other in labels
+        if other != subject
+        for m in metrics
+    ]
+
+
+def _paired(episodes: list[dict], actions: list[dict], labels: list[str], subject: str) -> list[dict]:
+    out = []
+    for other in [lb for lb in labels if lb != subject]:
+        for name, source, kind in (
+            ("mass × friction grid", episodes, "none"),
+            ("vertex attacks", actions, "vertex"),
+        ):
+            c = compare_paired(source, subject, other, kind=kind) if source else None
+            if c is not None:
+                out.append({"first": subject, "second": other, "conditions_of": name, **c})
+    return out
+
+
+def _interval(c: dict) -> str:
+    return f"[{c['ci_low']:+.0f}, {c['ci_high']:+.0f}]"
+
+
+def _plots(out: Path, training: list[dict]) -> list[Path]:
+    from torchrl_robust.evaluation.plots import (
+        plot_heatmaps,
+        plot_learning_curves,
+        plot_mass_curves,
+        read_summary,
+    )
+
+    grid_rows = read_summary(out / "summary_mass_friction.csv")
+    runs_by_label = defaultdict(list)
+    for r in training:
+        runs_by_label[r["label"]].append(Path(r["run_dir"]))
+    plots = [
+        plot_heatmaps(grid_rows, out),
+        plot_mass_curves(grid_rows, out),
+        plot_learning_curves({lb: runs_by_label[lb] for lb in _ordered(runs_by_label)}, out),
+    ]
+    return [p for p in plots if p is not None]
+
+
 def write_report(
     train_dir: str | Path,
     grid_dir: str | Path,
@@ -264,13 +375,6 @@ def write_report(
     reference: str = "AR-DDPG (1:1)",
 ) -> dict[str, Any]:
     """Writes ``results.md``, ``results.json``, the summaries and plots to ``out_dir``; returns the JSON."""
-    from torchrl_robust.evaluation.plots import (
-        plot_heatmaps,
-        plot_learning_curves,
-        plot_mass_curves,
-        read_summary,
-    )
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     sweeps = {"training": train_dir, "mass_friction": grid_dir, "action_perturbation": actions_dir}
@@ -286,129 +390,42 @@ def write_report(
     labels = _ordered({lb for lb, _ in scores})
     # the scores some run has (a sweep left out leaves its scores NaN everywhere)
     metrics = [m for m in SCORES if any(s[m] == s[m] for s in scores.values())]
-    md = ["<!-- generated by python -m torchrl_robust.evaluation.report; do not edit by hand -->\n"]
-
+    per_algo = _per_algorithm(scores, labels, metrics)
+    action_stats = _action_stats(actions) if actions else {}
+    comparisons = _across_seeds(scores, labels, metrics, subject)
+    paired = _paired(episodes, actions, labels, subject)
     timing_md, timing = _timing_section(training, reference)
+
+    md = ["<!-- generated by python -m torchrl_robust.evaluation.report; do not edit by hand -->\n"]
     md += ["## Training cost (Table-1 style, from the study's own runs)\n", timing_md, ""]
-    md += ["## Runs\n"]
-    eval_episodes = "/".join(sorted({str(r["eval_episodes"]) for r in training}))
-    md.append(
-        _table(
-            [
-                "",
-                "seed",
-                "frames",
-                "s / 1k steps",
-                f"final eval return ({eval_episodes} episodes)",
-                "under vertex attack",
-            ],
-            [
-                [
-                    r["label"],
-                    str(r["seed"]),
-                    f"{r['frames']:,}",
-                    f"{r['sec_per_1k_steps']:.2f}",
-                    f"{r['final_eval_return']:.0f}",
-                    f"{r['final_eval_return_vertex_adversary']:.0f}"
-                    if r.get("final_eval_return_vertex_adversary") is not None
-                    else "–",
-                ]
-                for lb in _ordered({r["label"] for r in training})
-                for r in sorted((r for r in training if r["label"] == lb), key=lambda r: r["seed"])
-            ],
-        )
-    )
-
-    per_algo: dict[str, dict[str, dict]] = {}
-    for lb in labels:
-        per_algo[lb] = {
-            m: mean_ci([s[m] for (label, _), s in sorted(scores.items()) if label == lb]) for m in metrics
-        }
-    md += ["", "## Robustness scores per algorithm (mean over runs [95% t-interval over runs])\n"]
-    md.append(
-        _table(
-            ["", "runs", *metrics],
-            [
-                [lb, str(per_algo[lb][metrics[0]]["n"]), *(_fmt_ci(per_algo[lb][m]) for m in metrics)]
-                for lb in labels
-            ],
-        )
-    )
-    md.append("\n" + "; ".join(f"`{m}`: {SCORES[m]}" for m in metrics) + ".")
-
-    masses = sorted({r["mass"] for r in episodes if r["kind"] == "none" and r["friction"] == 1.0})
-    if masses:
-        md += ["", "## Return against body mass at friction × 1 (mean over runs)\n"]
-        rows = []
-        for lb in labels:
-            row = [lb]
-            for m in masses:
-                vals = _run_means(episodes, lb, kind="none", mass=m, friction=1.0)
-                row.append(f"{sum(vals) / len(vals):.0f}" if vals else "–")
-            rows.append(row)
-        md.append(_table(["", *(f"{m:g}" for m in masses)], rows))
-
-    action_stats: dict[str, dict[str, dict]] = defaultdict(dict)
-    if actions:
-        conditions = sorted({(r["kind"], r["level"]) for r in actions}, key=lambda c: (c[0] != "none", c))
-        for lb in _ordered({r["label"] for r in actions}):
-            for kind, level in conditions:
-                vals = _run_means(actions, lb, kind=kind, level=level)
-                action_stats[lb][f"{kind}:{level:g}" if kind != "none" else "none"] = mean_ci(vals)
+    md += ["## Runs\n", _runs_table(training), ""]
+    md += ["## Robustness scores per algorithm (mean over runs [95% t-interval over runs])\n"]
+    rows = [
+        [lb, str(per_algo[lb][metrics[0]]["n"]), *(_fmt_ci(per_algo[lb][m]) for m in metrics)]
+        for lb in labels
+    ]
+    md += [_table(["", "runs", *metrics], rows), "", "; ".join(f"`{m}`: {SCORES[m]}" for m in metrics) + "."]
+    if (mass_md := _mass_table(episodes, labels)) is not None:
+        md += ["", "## Return against body mass at friction × 1 (mean over runs)\n", mass_md]
+    if action_stats:
         names = list(next(iter(action_stats.values())))
+        rows = [[lb, *(_fmt_ci(s[n]) for n in names)] for lb, s in action_stats.items()]
         md += [
             "",
             "## Action perturbations at nominal dynamics (mean over runs [95% t-interval over runs])\n",
         ]
-        md.append(
-            _table(["", *names], [[lb, *(_fmt_ci(s[n]) for n in names)] for lb, s in action_stats.items()])
-        )
-
-    comparisons = []
-    for other in [lb for lb in labels if lb != subject]:
-        if subject not in labels:
-            break
-        for metric in metrics:
-            seeds_first = [s[metric] for (lb, _), s in sorted(scores.items()) if lb == subject]
-            seeds_second = [s[metric] for (lb, _), s in sorted(scores.items()) if lb == other]
-            comparisons.append(
-                {
-                    "first": subject,
-                    "second": other,
-                    "metric": metric,
-                    **compare_across_seeds(seeds_first, seeds_second),
-                }
-            )
+        md.append(_table(["", *names], rows))
     if comparisons:
         md += [
             "",
             f"## {subject} minus each baseline, across training seeds (bootstrap 95% interval over runs)\n",
         ]
-        md.append(
-            _table(
-                ["", "metric", "difference", "95% interval", "runs", "verdict"],
-                [
-                    [
-                        f"{c['first']} − {c['second']}",
-                        c["metric"],
-                        f"{c['difference']:+.0f}",
-                        f"[{c['ci_low']:+.0f}, {c['ci_high']:+.0f}]",
-                        f"{c['n_first']} vs {c['n_second']}",
-                        _verdict(c),
-                    ]
-                    for c in comparisons
-                ],
-            )
-        )
-    paired = []
-    for other in [lb for lb in labels if lb != subject]:
-        for name, source, kind in (
-            ("mass × friction grid", episodes, "none"),
-            ("vertex attacks", actions, "vertex"),
-        ):
-            c = compare_paired(source, subject, other, kind=kind) if source else None
-            if c is not None:
-                paired.append({"first": subject, "second": other, "conditions_of": name, **c})
+        rows = [
+            [f"{c['first']} − {c['second']}", c["metric"], f"{c['difference']:+.0f}", _interval(c),
+             f"{c['n_first']} vs {c['n_second']}", _verdict(c)]
+            for c in comparisons
+        ]  # fmt: skip
+        md.append(_table(["", "metric", "difference", "95% interval", "runs", "verdict"], rows))
     if paired:
         md += [
             "",
@@ -419,29 +436,15 @@ def write_report(
             "Conditions are (cell, episode seed) pairs; each side is the mean over its runs. The interval "
             "covers evaluation conditions, not training seeds.\n"
         )
-        md.append(
-            _table(
-                ["", "conditions", "mean difference", "95% interval", "P(first > second)", "verdict"],
-                [
-                    [
-                        f"{c['first']} − {c['second']}",
-                        f"{c['conditions_of']} ({c['conditions']})",
-                        f"{c['difference']:+.0f}",
-                        f"[{c['ci_low']:+.0f}, {c['ci_high']:+.0f}]",
-                        f"{c['probability_of_improvement']:.2f}",
-                        _verdict(c),
-                    ]
-                    for c in paired
-                ],
-            )
-        )
+        rows = [
+            [f"{c['first']} − {c['second']}", f"{c['conditions_of']} ({c['conditions']})",
+             f"{c['difference']:+.0f}", _interval(c), f"{c['probability_of_improvement']:.2f}", _verdict(c)]
+            for c in paired
+        ]  # fmt: skip
+        header = ["", "conditions", "mean difference", "95% interval", "P(first > second)", "verdict"]
+        md.append(_table(header, rows))
 
-    grid_rows = read_summary(out / "summary_mass_friction.csv")
-    plots = [plot_heatmaps(grid_rows, out), plot_mass_curves(grid_rows, out)]
-    runs_by_label = defaultdict(list)
-    for r in training:
-        runs_by_label[r["label"]].append(Path(r["run_dir"]))
-    plots.append(plot_learning_curves({lb: runs_by_label[lb] for lb in _ordered(runs_by_label)}, out))
+    plots = _plots(out, training)
     payload = {
         "sweeps": {k: None if v is None else str(v) for k, v in sweeps.items()},
         "timing": timing,
@@ -450,7 +453,7 @@ def write_report(
         "action_perturbations": action_stats,
         "across_seeds": comparisons,
         "paired": paired,
-        "plots": [p.name for p in plots if p is not None],
+        "plots": [p.name for p in plots],
     }
     (out / "results.md").write_text("\n".join(md) + "\n")
     (out / "results.json").write_text(json.dumps(payload, indent=1, default=float))
