@@ -112,7 +112,7 @@ def test_report_comparisons_tables_and_plots(study):
     md = (out / "results.md").read_text()
     for heading in ("Training cost", "Robustness scores", "Return against body mass", "Action perturbations"):
         assert heading in md
-    verdicts = sum(md.count(f"| {v} |") for v in ("not significant", "**significant**", "no verdict (1 run)"))
+    verdicts = sum(md.count(f"| {v}") for v in ("not significant", "**significant**", "no verdict (1 run)"))
     assert verdicts == len(results["across_seeds"]) + len(results["paired"])
     for name in ("summary_training.csv", "summary_mass_friction.csv", "summary_action_perturbation.csv",
                  "heatmaps.png", "mass_curves.png", "learning_curves.png"):  # fmt: skip
@@ -120,11 +120,19 @@ def test_report_comparisons_tables_and_plots(study):
 
 
 def test_across_seeds_interval_and_verdict():
-    clear = compare_across_seeds([100.0, 110.0, 120.0], [10.0, 20.0, 30.0])
+    clear = compare_across_seeds([100.0, 110.0, 120.0, 130.0], [10.0, 20.0, 30.0, 40.0])
     assert clear["difference"] == pytest.approx(90.0) and clear["significant"]
+    assert clear["p_permutation"] == pytest.approx(2 / 70)  # only the observed split and its mirror
     assert 60.0 <= clear["ci_low"] < 90.0 < clear["ci_high"] <= 120.0
-    noisy = compare_across_seeds([0.0, 100.0, 50.0], [40.0, 60.0, 20.0])
-    assert not noisy["significant"] and noisy["ci_low"] < 0 < noisy["ci_high"]
+    # 3 vs 3 runs: even a clean separation cannot reach p <= 0.05, and the verdict says why
+    three = compare_across_seeds([100.0, 110.0, 120.0], [10.0, 20.0, 30.0])
+    assert three["p_permutation"] == pytest.approx(0.1) and three["min_p"] == pytest.approx(0.1)
+    assert three["significant"] is False
+    noisy = compare_across_seeds([0.0, 100.0, 50.0, 70.0], [40.0, 60.0, 20.0, 90.0])
+    assert (
+        not noisy["significant"] and noisy["ci_low"] < 0 < noisy["ci_high"] and noisy["p_permutation"] > 0.5
+    )
+    assert compare_across_seeds([5.0], [1.0, 2.0])["significant"] is None
 
 
 def test_paired_comparison_uses_only_shared_conditions():

@@ -9,10 +9,11 @@ Two kinds of comparison, because they answer different questions:
 
 - **across training seeds** (the question "is algorithm A more robust than B?"): a
   score per run (e.g. the mean return over the whole mass × friction grid), then the
-  difference of the algorithms' mean scores with a percentile-bootstrap 95% interval
-  that resamples the runs of each algorithm independently. With 3 seeds per
-  algorithm this interval is wide and under-covers; an interval that contains 0 is
-  reported as *not significant*.
+  difference of the algorithms' mean scores, with a percentile-bootstrap 95% interval
+  (resampling each algorithm's runs) for its spread and an exact permutation test for
+  the verdict. With 3 runs per algorithm the bootstrap interval under-covers, and no
+  permutation p-value can fall below 0.1: such a comparison is *not significant* by
+  construction, and the report says so.
 - **paired over test conditions** (given these trained runs, where does A beat B?):
   per (cell, episode seed), the return averaged over each algorithm's runs; the
   conditions are shared (same episode seeds everywhere), so TorchRL's
@@ -23,6 +24,7 @@ Two kinds of comparison, because they answer different questions:
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import shutil
 import sys
@@ -139,17 +141,21 @@ def run_scores(
 def compare_across_seeds(
     first: Sequence[float], second: Sequence[float], *, num_resamples: int = 10_000, seed: int = 0
 ) -> dict[str, Any]:
-    """Difference of mean scores with a percentile-bootstrap 95% interval over runs (unpaired).
+    """Difference of mean scores across runs: a bootstrap 95% interval and an exact permutation test.
 
-    ``significant`` is ``None`` (no verdict) unless both sides have at least 2 runs:
-    resampling one run gives a zero-width interval that says nothing.
+    The interval (percentile bootstrap, each side's runs resampled independently) describes the
+    spread; the verdict comes from the two-sided exact permutation p-value of the difference of
+    means (every split of the pooled runs into the two group sizes), significant at p ≤ 0.05.
+    With few runs no split can reach that: 3 vs 3 runs cannot go below p = 0.1, and the
+    verdict then says so (``min_p``). One run on a side gives no verdict (``None``).
 
     Examples:
+        >>> out = compare_across_seeds([10.0, 11.0, 12.0, 13.0], [1.0, 2.0, 3.0, 4.0])
+        >>> out["difference"], round(out["p_permutation"], 3), out["significant"]
+        (9.0, 0.029, True)
         >>> out = compare_across_seeds([10.0, 11.0, 12.0], [1.0, 2.0, 3.0])
-        >>> out["difference"], out["significant"]
-        (9.0, True)
-        >>> compare_across_seeds([1.0, 5.0, 9.0], [2.0, 6.0, 4.0])["significant"]
-        False
+        >>> round(out["p_permutation"], 2), out["significant"]  # the best 3 vs 3 can do
+        (0.1, False)
         >>> compare_across_seeds([1.0], [2.0, 3.0])["significant"] is None
         True
     """
@@ -157,16 +163,28 @@ def compare_across_seeds(
     g = torch.Generator().manual_seed(seed)
     resampled_a = a[torch.randint(len(a), (num_resamples, len(a)), generator=g)].mean(-1)
     resampled_b = b[torch.randint(len(b), (num_resamples, len(b)), generator=g)].mean(-1)
-    low, high = (
-        (resampled_a - resampled_b).quantile(torch.tensor([0.025, 0.975], dtype=torch.float64)).tolist()
-    )
+    quantiles = torch.tensor([0.025, 0.975], dtype=torch.float64)
+    low, high = (resampled_a - resampled_b).quantile(quantiles).tolist()
+    pooled, n = torch.cat([a, b]), len(a)
+    observed = abs(float(a.mean() - b.mean()))
+    splits = [list(c) for c in itertools.combinations(range(len(pooled)), n)]
+    diffs = []
+    for chosen in splits:
+        mask = torch.zeros(len(pooled), dtype=torch.bool)
+        mask[chosen] = True
+        diffs.append(abs(float(pooled[mask].mean() - pooled[~mask].mean())))
+    p_value = sum(d >= observed - 1e-12 for d in diffs) / len(diffs)
+    # the observed split always counts; with equal sizes its mirror image (groups swapped) too
+    min_p = (2 if n == len(b) else 1) / len(diffs)
     return {
         "difference": float(a.mean() - b.mean()),
         "ci_low": low,
         "ci_high": high,
+        "p_permutation": p_value,
+        "min_p": min_p,
         "n_first": len(a),
         "n_second": len(b),
-        "significant": (not low <= 0.0 <= high) if min(len(a), len(b)) >= 2 else None,
+        "significant": (p_value <= 0.05) if min(len(a), len(b)) >= 2 else None,
     }
 
 
@@ -220,7 +238,11 @@ def _fmt_ci(stats: dict) -> str:
 def _verdict(c: dict) -> str:
     if c["significant"] is None:
         return "no verdict (1 run)"
-    return "**significant**" if c["significant"] else "not significant"
+    if c["significant"]:
+        return "**significant**"
+    if c.get("min_p", 0.0) > 0.05:
+        return f"not significant (p ≥ {c['min_p']:.2f} at {c['n_first']} vs {c['n_second']} runs)"
+    return "not significant"
 
 
 def _table(header: list[str], rows: list[list[str]]) -> str:
@@ -418,14 +440,15 @@ def write_report(
     if comparisons:
         md += [
             "",
-            f"## {subject} minus each baseline, across training seeds (bootstrap 95% interval over runs)\n",
+            f"## {subject} minus each baseline, across training seeds (runs as the unit)\n",
         ]
         rows = [
             [f"{c['first']} − {c['second']}", c["metric"], f"{c['difference']:+.0f}", _interval(c),
-             f"{c['n_first']} vs {c['n_second']}", _verdict(c)]
+             f"{c['n_first']} vs {c['n_second']}", f"{c['p_permutation']:.2f}", _verdict(c)]
             for c in comparisons
         ]  # fmt: skip
-        md.append(_table(["", "metric", "difference", "95% interval", "runs", "verdict"], rows))
+        header = ["", "metric", "difference", "bootstrap 95% interval", "runs", "permutation p", "verdict"]
+        md.append(_table(header, rows))
     if paired:
         md += [
             "",
