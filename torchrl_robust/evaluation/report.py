@@ -27,6 +27,7 @@ import argparse
 import itertools
 import json
 import shutil
+import statistics
 import sys
 from collections import defaultdict
 from collections.abc import Sequence
@@ -254,9 +255,8 @@ def _timing_section(training: list[dict], reference: str) -> tuple[str, dict]:
     by_label = defaultdict(list)
     for r in training:
         by_label[r["label"]].append(r)
-    med = {
-        lb: float(torch.tensor([r["sec_per_1k_steps"] for r in rs]).median()) for lb, rs in by_label.items()
-    }
+    # statistics.median averages the two middle values (torch's median takes the lower one)
+    med = {lb: statistics.median(r["sec_per_1k_steps"] for r in rs) for lb, rs in by_label.items()}
     rows, data = [], {}
     for lb in _ordered(by_label):
         per_1k = sorted(r["sec_per_1k_steps"] for r in by_label[lb])
