@@ -9,10 +9,10 @@ TorchRL step per ``episodes`` env steps; 1.7x faster than one env per episode on
 an 11-mass Hopper grid, where the copies whose episode ended keep stepping until
 the longest one ends). Copy ``e`` is seeded ``seed + e`` and starts the episode a
 single env seeded ``seed + e`` would; the trajectories agree up to float rounding
-of the batched policy call, which a long episode can amplify. The cells are split over worker processes; each
-worker builds its env once and changes the MuJoCo parameters between cells
-(nominal × factor from cached values), so an 11 × 11 grid costs ``workers`` env
-set-ups, not 121.
+of the batched policy call, which a long episode can amplify. The cells are split
+over worker processes; each worker builds its env once and changes the MuJoCo
+parameters between cells (nominal × factor from cached values), so an 11 × 11 grid
+costs ``workers`` env set-ups, not 121.
 
 Perturbation kinds:
 

@@ -14,10 +14,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from torchrl_robust.evaluation.stats import mean_ci
+from torchrl_robust.evaluation.summary import ordered_labels
 
 __all__ = ["plot_heatmaps", "plot_learning_curves", "plot_mass_curves", "plot_summary", "read_summary"]
-
-_ORDER = ["DDPG", "AR-DDPG (10:1)", "AR-DDPG (1:1)", "AR-DDPG", "EAR-DDPG"]
 
 
 def read_summary(path: str | Path) -> list[dict]:
@@ -34,8 +33,7 @@ def read_summary(path: str | Path) -> list[dict]:
 
 
 def _labels(rows: list[dict]) -> list[str]:
-    present = {r["label"] for r in rows}
-    return [lb for lb in _ORDER if lb in present] + sorted(present - set(_ORDER))
+    return ordered_labels(r["label"] for r in rows)
 
 
 def _cell_means(rows: list[dict], label: str) -> dict[tuple[float, float], list[float]]:

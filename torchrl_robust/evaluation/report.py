@@ -38,7 +38,7 @@ import torch
 from torchrl.collectors import paired_comparison
 
 from torchrl_robust.evaluation.stats import mean_ci
-from torchrl_robust.evaluation.summary import _job_dirs, algo_label, write_summary
+from torchrl_robust.evaluation.summary import _job_dirs, algo_label, ordered_labels, write_summary
 
 __all__ = [
     "SCORES",
@@ -51,7 +51,6 @@ __all__ = [
     "write_report",
 ]
 
-ORDER = ["DDPG", "AR-DDPG (10:1)", "AR-DDPG (1:1)", "EAR-DDPG"]
 
 # per-run robustness scores
 SCORES = {
@@ -63,13 +62,13 @@ SCORES = {
 }
 
 
+def _episode_mean(row: dict) -> float:
+    """Mean return over a run × cell row's episodes."""
+    return sum(row["returns"]) / len(row["returns"])
+
+
 def _label(run: dict) -> str:
     return algo_label(run["algo"], run.get("update_ratio"), run.get("schedule"))
-
-
-def _ordered(labels) -> list[str]:
-    labels = set(labels)
-    return [lb for lb in ORDER if lb in labels] + sorted(labels - set(ORDER))
 
 
 def load_training(train_dir: str | Path) -> list[dict[str, Any]]:
@@ -109,22 +108,18 @@ def run_scores(
         actions: rows of the action-perturbation sweep, for ``nominal`` and ``attacked``.
     """
     nan = float("nan")
-
-    def mean(r: dict) -> float:
-        return sum(r["returns"]) / len(r["returns"])
-
     cells: dict[tuple[str, int], dict[tuple[float, float], float]] = defaultdict(dict)
     for r in episodes:
         if r["kind"] == "none":
-            cells[(r["label"], r["seed"])][(r["mass"], r["friction"])] = mean(r)
+            cells[(r["label"], r["seed"])][(r["mass"], r["friction"])] = _episode_mean(r)
     nominal, attacked = {}, {}
     for r in actions:
         if (r["mass"], r["friction"]) != (1.0, 1.0):
             continue
         if r["kind"] == "none":
-            nominal[(r["label"], r["seed"])] = mean(r)
+            nominal[(r["label"], r["seed"])] = _episode_mean(r)
         elif r["kind"] == "vertex" and r["level"] == r["alpha"]:
-            attacked[(r["label"], r["seed"])] = mean(r)
+            attacked[(r["label"], r["seed"])] = _episode_mean(r)
     scores = {}
     for key in sorted(set(cells) | set(nominal)):
         grid = cells.get(key, {})
@@ -166,17 +161,13 @@ def compare_across_seeds(
     resampled_b = b[torch.randint(len(b), (num_resamples, len(b)), generator=g)].mean(-1)
     quantiles = torch.tensor([0.025, 0.975], dtype=torch.float64)
     low, high = (resampled_a - resampled_b).quantile(quantiles).tolist()
-    pooled, n = torch.cat([a, b]), len(a)
-    observed = abs(float(a.mean() - b.mean()))
-    splits = [list(c) for c in itertools.combinations(range(len(pooled)), n)]
-    diffs = []
-    for chosen in splits:
-        mask = torch.zeros(len(pooled), dtype=torch.bool)
-        mask[chosen] = True
-        diffs.append(abs(float(pooled[mask].mean() - pooled[~mask].mean())))
-    p_value = sum(d >= observed - 1e-12 for d in diffs) / len(diffs)
+    pooled, n, m = [*map(float, first), *map(float, second)], len(a), len(b)
+    total, observed = sum(pooled), abs(float(a.mean() - b.mean()))
+    # every split of the pooled runs into groups of the two sizes, by the first group's sum
+    diffs = [abs(s / n - (total - s) / m) for s in map(sum, itertools.combinations(pooled, n))]
+    p_value = sum(d >= observed - 1e-9 for d in diffs) / len(diffs)
     # the observed split always counts; with equal sizes its mirror image (groups swapped) too
-    min_p = (2 if n == len(b) else 1) / len(diffs)
+    min_p = (2 if n == m else 1) / len(diffs)
     return {
         "difference": float(a.mean() - b.mean()),
         "ci_low": low,
@@ -224,9 +215,7 @@ def compare_paired(
 def _run_means(rows: Sequence[dict], label: str, **match) -> list[float]:
     """Each run's mean episode return in the rows of ``label`` whose fields equal ``match``."""
     return [
-        sum(r["returns"]) / len(r["returns"])
-        for r in rows
-        if r["label"] == label and all(r[k] == v for k, v in match.items())
+        _episode_mean(r) for r in rows if r["label"] == label and all(r[k] == v for k, v in match.items())
     ]
 
 
@@ -258,7 +247,7 @@ def _timing_section(training: list[dict], reference: str) -> tuple[str, dict]:
     # statistics.median averages the two middle values (torch's median takes the lower one)
     med = {lb: statistics.median(r["sec_per_1k_steps"] for r in rs) for lb, rs in by_label.items()}
     rows, data = [], {}
-    for lb in _ordered(by_label):
+    for lb in ordered_labels(by_label):
         per_1k = sorted(r["sec_per_1k_steps"] for r in by_label[lb])
         hours = sum(r["train_time_s"] for r in by_label[lb]) / 3600
         data[lb] = {"sec_per_1k_median": med[lb], "runs": len(per_1k), "train_hours": hours}
@@ -279,7 +268,7 @@ def _timing_section(training: list[dict], reference: str) -> tuple[str, dict]:
 def _runs_table(training: list[dict]) -> str:
     episodes = "/".join(sorted({str(r["eval_episodes"]) for r in training}))
     rows = []
-    for lb in _ordered({r["label"] for r in training}):
+    for lb in ordered_labels({r["label"] for r in training}):
         for r in sorted((r for r in training if r["label"] == lb), key=lambda r: r["seed"]):
             attacked = r.get("final_eval_return_vertex_adversary")
             rows.append(
@@ -324,7 +313,7 @@ def _mass_table(episodes: list[dict], labels: list[str]) -> str | None:
 def _action_stats(actions: list[dict]) -> dict[str, dict[str, dict]]:
     conditions = sorted({(r["kind"], r["level"]) for r in actions}, key=lambda c: (c[0] != "none", c))
     stats: dict[str, dict[str, dict]] = defaultdict(dict)
-    for lb in _ordered({r["label"] for r in actions}):
+    for lb in ordered_labels({r["label"] for r in actions}):
         for kind, level in conditions:
             name = f"{kind}:{level:g}" if kind != "none" else "none"
             stats[lb][name] = mean_ci(_run_means(actions, lb, kind=kind, level=level))
@@ -382,7 +371,7 @@ def _plots(out: Path, training: list[dict]) -> list[Path]:
     plots = [
         plot_heatmaps(grid_rows, out),
         plot_mass_curves(grid_rows, out),
-        plot_learning_curves({lb: runs_by_label[lb] for lb in _ordered(runs_by_label)}, out),
+        plot_learning_curves({lb: runs_by_label[lb] for lb in ordered_labels(runs_by_label)}, out),
     ]
     return [p for p in plots if p is not None]
 
@@ -409,7 +398,7 @@ def write_report(
     episodes = load_episodes(grid_dir)
     actions = load_episodes(actions_dir) if actions_dir is not None else []
     scores = run_scores(episodes, actions)
-    labels = _ordered({lb for lb, _ in scores})
+    labels = ordered_labels({lb for lb, _ in scores})
     # the scores some run has (a sweep left out leaves its scores NaN everywhere)
     metrics = [m for m in SCORES if any(s[m] == s[m] for s in scores.values())]
     per_algo = _per_algorithm(scores, labels, metrics)

@@ -20,7 +20,15 @@ from hydra.experimental.callback import Callback
 
 from torchrl_robust.evaluation.stats import mean_ci
 
-__all__ = ["SUMMARY_COLUMNS", "SummaryCallback", "algo_label", "collect_rows", "write_summary"]
+__all__ = [
+    "LABEL_ORDER",
+    "SUMMARY_COLUMNS",
+    "SummaryCallback",
+    "algo_label",
+    "collect_rows",
+    "ordered_labels",
+    "write_summary",
+]
 
 SUMMARY_COLUMNS = [
     "status",
@@ -55,6 +63,21 @@ def algo_label(algo: str, update_ratio: int | None = None, schedule: str | None 
         parts = [p for p in (ratio, "alternate" if schedule == "alternate" else "") if p]
         return f"AR-DDPG ({', '.join(parts)})" if parts else "AR-DDPG"
     return {"ear_ddpg": "EAR-DDPG", "ddpg": "DDPG"}.get(algo, algo)
+
+
+# display order of the algorithms in tables and plots; other labels follow, sorted
+LABEL_ORDER = ("DDPG", "AR-DDPG (10:1)", "AR-DDPG (1:1)", "AR-DDPG", "EAR-DDPG")
+
+
+def ordered_labels(labels) -> list[str]:
+    """The distinct ``labels`` in :data:`LABEL_ORDER`, unknown ones after them.
+
+    Examples:
+        >>> ordered_labels(["EAR-DDPG", "X", "DDPG", "EAR-DDPG"])
+        ['DDPG', 'EAR-DDPG', 'X']
+    """
+    labels = set(labels)
+    return [lb for lb in LABEL_ORDER if lb in labels] + sorted(labels - set(LABEL_ORDER))
 
 
 def _job_dirs(sweep_dir: Path) -> list[Path]:

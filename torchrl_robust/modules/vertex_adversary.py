@@ -96,7 +96,7 @@ class VertexAdversaryModule(TensorDictModuleBase):
             then re-evaluates the ``screen_top_k`` best in float32 and returns the best of
             those. **Approximate** (the exact argmin is missed when bf16 ranks it below
             the top k): off by default; its agreement rate with exhaustive search is
-            measured in ``benchmarks/vertex_search.py --screen bf16``.
+            measured by ``benchmarks/vertex_screen.py``.
         screen_top_k: candidates re-checked in float32 (default 2).
 
     Examples:
