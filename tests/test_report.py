@@ -8,7 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from torchrl_robust.evaluation.report import compare_across_seeds, compare_paired, run_scores
+from torchrl_robust.evaluation.record import SLIM_STATE_KEYS, record_sweep
+from torchrl_robust.evaluation.report import (
+    MIN_PAIRED_CONDITIONS,
+    compare_across_seeds,
+    compare_paired,
+    load_episodes,
+    run_scores,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = [
@@ -52,6 +59,7 @@ def test_reproduce_script_evaluates_finished_runs_once_and_reports(study, tmp_pa
         "STUDY": str(study / "train"),
         "EVAL": str(tmp_path / "eval"),
         "REPORT": str(tmp_path / "report"),
+        "RECORD": str(tmp_path / "record"),
         "EVAL_OVERRIDES": "grid.masses=[0.5,1.0] grid.frictions=[1.0] grid.episodes=2 "
         "grid.perturbations=[none,vertex:0.1]",
     }
@@ -73,11 +81,59 @@ def test_reproduce_script_evaluates_finished_runs_once_and_reports(study, tmp_pa
     )
     assert second.returncode == 0, second.stderr[-3000:]
     assert second.stdout.count("already evaluated (resume)") == 2 * 3  # both sweeps: only the new run is done
-    report = subprocess.run(
-        ["bash", str(script), "report"], env=env, capture_output=True, text=True, timeout=900
+    out = {}
+    for stage in ("record", "report"):  # the report reads only the record
+        proc = subprocess.run(
+            ["bash", str(script), stage], env=env, capture_output=True, text=True, timeout=900
+        )
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        out[stage] = proc.stdout
+    assert "recorded 4 train job(s)" in out["record"] and "recorded 4 mass_friction job(s)" in out["record"]
+    assert len(list((tmp_path / "record" / "mass_friction").glob("*/grid.json"))) == 4
+    assert "4 runs scored" in out["report"] and (tmp_path / "report" / "results.md").exists()
+    assert json.loads((tmp_path / "report" / "results.json").read_text())["sweeps"]["training"] == str(
+        tmp_path / "record" / "train"
     )
-    assert report.returncode == 0, report.stderr[-3000:]
-    assert "4 runs scored" in report.stdout and (tmp_path / "report" / "results.md").exists()
+
+
+def test_record_is_small_additive_and_reevaluates_to_the_same_returns(study, tmp_path):
+    """A recorded run has no buffer, a slim checkpoint, and re-evaluates to the original's returns."""
+    record = tmp_path / "record"
+    (record / "train" / "algo-old__seed-9").mkdir(parents=True)  # recorded earlier, not in the sweep
+    unfinished = sorted((study / "train").glob("*/result.json"))[0]
+    saved = unfinished.read_text()
+    unfinished.unlink()
+    try:
+        jobs = record_sweep(study / "train", record / "train", training=True)
+    finally:
+        unfinished.write_text(saved)
+    assert len(jobs) == 3 and unfinished.parent.name not in jobs  # only finished runs
+    assert (record / "train" / "algo-old__seed-9").is_dir()  # recording adds, never removes
+    assert record_sweep(study / "grid", record / "grid", training=False) == [
+        p.parent.name for p in sorted((study / "grid").glob("*/grid.json"))
+    ]
+    run = record / "train" / jobs[0]
+    assert not list(run.rglob("buffer")) and (run / "metrics.csv").exists()
+    (state_file,) = run.glob("checkpoints/checkpoint-*/state.pt")
+    import torch
+
+    state = torch.load(state_file, weights_only=False)
+    assert set(state) <= set(SLIM_STATE_KEYS) and {"actor", "critic", "run_state"} <= set(state)
+    original = next(p for p in (study / "train" / jobs[0] / "checkpoints").glob("checkpoint-*"))
+    assert state_file.stat().st_size < (original / "state.pt").stat().st_size  # no optimisers
+    # the recorded weights, evaluated again on the study's grid, give the original episodes
+    again_dir = tmp_path / "again"
+    grid = ["grid.masses=[0.5,1.0]", "grid.frictions=[1.0,1.5]", "grid.episodes=2", "grid.workers=1"]
+    _run("run.py", "-m", "+sweep=mass_friction", *grid, f"checkpoint={run}", f"hydra.sweep.dir={again_dir}")
+    again = {(r["label"], r["mass"], r["friction"]): r["returns"] for r in load_episodes(again_dir)}
+    before = {
+        (r["label"], r["mass"], r["friction"]): r["returns"]
+        for r in load_episodes(study / "grid")
+        if Path(r["run_dir"]).name == jobs[0]
+    }
+    assert again.keys() == before.keys() and len(again) == 4
+    for key, returns in again.items():
+        assert returns == pytest.approx(before[key], rel=1e-5), key
 
 
 def test_report_scores_every_run_from_its_episodes(study):
@@ -112,7 +168,7 @@ def test_report_comparisons_tables_and_plots(study):
     md = (out / "results.md").read_text()
     for heading in ("Training cost", "Robustness scores", "Return against body mass", "Action perturbations"):
         assert heading in md
-    verdicts = sum(md.count(f"| {v}") for v in ("not significant", "**significant**", "no verdict (1 run)"))
+    verdicts = sum(md.count(f"| {v}") for v in ("not significant", "**significant**", "no verdict ("))
     assert verdicts == len(results["across_seeds"]) + len(results["paired"])
     for name in ("summary_training.csv", "summary_mass_friction.csv", "summary_action_perturbation.csv",
                  "heatmaps.png", "mass_curves.png", "learning_curves.png"):  # fmt: skip
@@ -149,5 +205,28 @@ def test_paired_comparison_uses_only_shared_conditions():
     c = compare_paired(rows, "A", "B")
     assert c["conditions"] == 2
     assert c["difference"] == pytest.approx(5.0)  # A's mean over its runs (12, 22) minus B (7, 17)
-    assert c["probability_of_improvement"] == 1.0 and c["significant"]
+    assert c["probability_of_improvement"] == 1.0
+    assert c["unit"] == "cell × episode seed" and c["significant"] is None  # 2 conditions: no verdict
     assert run_scores(rows)[("A", 0)]["worst_cell"] == 0.0
+
+
+def test_cells_without_episodes_are_scored_from_their_means_and_paired_per_cell():
+    """A record rebuilt from cell means (no episodes' returns): same scores, cells as the paired unit."""
+
+    def row(label, seed, mass, mean, returns=None):
+        seeds = None if returns is None else [7, 8]
+        return {"label": label, "seed": seed, "kind": "none", "mass": mass, "friction": 1.0, "level": 0.0,
+                "return_mean": mean, "returns": returns, "seeds": seeds}  # fmt: skip
+
+    masses = [0.1 * i for i in range(1, MIN_PAIRED_CONDITIONS + 1)]
+    rows = [row("A", 0, m, 10.0 + m) for m in masses] + [row("B", 0, m, 4.0 + m) for m in masses]
+    assert run_scores(rows)[("A", 0)]["worst_cell"] == pytest.approx(10.1)
+    c = compare_paired(rows, "A", "B")
+    assert (c["unit"], c["conditions"]) == ("cell", MIN_PAIRED_CONDITIONS)
+    assert c["difference"] == pytest.approx(6.0) and c["significant"]
+    # one run that kept its episodes does not switch the others to episode pairs
+    mixed = [*rows, row("A", 1, masses[0], 30.0, returns=[20.0, 40.0])]
+    assert compare_paired(mixed, "A", "B")["unit"] == "cell"
+    # too few shared conditions: the difference and interval, but no verdict
+    few = compare_paired(rows[:2] + rows[MIN_PAIRED_CONDITIONS : MIN_PAIRED_CONDITIONS + 2], "A", "B")
+    assert few["conditions"] == 2 and few["significant"] is None

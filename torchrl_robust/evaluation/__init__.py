@@ -8,6 +8,7 @@ from torchrl_robust.evaluation.grid import (
     parse_perturbation,
 )
 from torchrl_robust.evaluation.job import find_runs, run_grid_job
+from torchrl_robust.evaluation.record import record_sweep
 from torchrl_robust.evaluation.stats import mean_ci
 from torchrl_robust.evaluation.summary import SummaryCallback, algo_label, collect_rows, write_summary
 
@@ -24,6 +25,7 @@ __all__ = [
     "load_run",
     "mean_ci",
     "parse_perturbation",
+    "record_sweep",
     "run_grid_job",
     "write_report",
     "write_summary",

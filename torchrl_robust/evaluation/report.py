@@ -41,6 +41,7 @@ from torchrl_robust.evaluation.stats import mean_ci
 from torchrl_robust.evaluation.summary import _job_dirs, algo_label, ordered_labels, write_summary
 
 __all__ = [
+    "MIN_PAIRED_CONDITIONS",
     "SCORES",
     "compare_across_seeds",
     "compare_paired",
@@ -52,6 +53,9 @@ __all__ = [
 ]
 
 
+# fewer shared conditions than this: compare_paired gives the difference and interval, no verdict
+MIN_PAIRED_CONDITIONS = 10
+
 # per-run robustness scores
 SCORES = {
     "nominal": "return at mass × 1, friction × 1 (the action-perturbation sweep's `none`)",
@@ -62,8 +66,10 @@ SCORES = {
 }
 
 
-def _episode_mean(row: dict) -> float:
-    """Mean return over a run × cell row's episodes."""
+def _cell_mean(row: dict) -> float:
+    """Mean return over a run × cell row's episodes (its ``return_mean`` where the episodes are not kept)."""
+    if row.get("returns") is None:
+        return float(row["return_mean"])
     return sum(row["returns"]) / len(row["returns"])
 
 
@@ -94,7 +100,7 @@ def load_episodes(eval_dir: str | Path) -> list[dict[str, Any]]:
             info = run["run"]
             for cell in run["rows"]:
                 # the episode seeds are the pairing key across runs
-                rows.append({**info, **cell, "label": _label(info), "seeds": run["episode_seeds"]})
+                rows.append({**info, **cell, "label": _label(info), "seeds": run.get("episode_seeds")})
     return rows
 
 
@@ -111,15 +117,15 @@ def run_scores(
     cells: dict[tuple[str, int], dict[tuple[float, float], float]] = defaultdict(dict)
     for r in episodes:
         if r["kind"] == "none":
-            cells[(r["label"], r["seed"])][(r["mass"], r["friction"])] = _episode_mean(r)
+            cells[(r["label"], r["seed"])][(r["mass"], r["friction"])] = _cell_mean(r)
     nominal, attacked = {}, {}
     for r in actions:
         if (r["mass"], r["friction"]) != (1.0, 1.0):
             continue
         if r["kind"] == "none":
-            nominal[(r["label"], r["seed"])] = _episode_mean(r)
+            nominal[(r["label"], r["seed"])] = _cell_mean(r)
         elif r["kind"] == "vertex" and r["level"] == r["alpha"]:
-            attacked[(r["label"], r["seed"])] = _episode_mean(r)
+            attacked[(r["label"], r["seed"])] = _cell_mean(r)
     scores = {}
     for key in sorted(set(cells) | set(nominal)):
         grid = cells.get(key, {})
@@ -183,16 +189,25 @@ def compare_across_seeds(
 def compare_paired(
     episodes: Sequence[dict], first: str, second: str, *, kind: str = "none", num_resamples: int = 10_000
 ) -> dict[str, Any] | None:
-    """TorchRL's ``paired_comparison`` over the shared (cell, episode seed) conditions of ``kind`` cells.
+    """TorchRL's ``paired_comparison`` over the test conditions of ``kind`` cells both algorithms share.
 
-    Each algorithm's return in a condition is the mean over its training runs; only the
-    conditions both algorithms were evaluated on are used.
+    A condition is a (cell, episode seed) pair when every row involved keeps its episodes'
+    returns, else a cell (a record rebuilt from cell means has no episodes; mixing the two
+    units would weight runs unevenly). Each algorithm's return in a condition is the mean
+    over its training runs; only the conditions both algorithms were evaluated on are used.
+    Under :data:`MIN_PAIRED_CONDITIONS` shared conditions there is no verdict
+    (``significant`` is ``None``).
     """
+    rows = [r for r in episodes if r["label"] in (first, second) and r["kind"] == kind]
+    by_episode = all(r.get("returns") is not None for r in rows)
     per: dict[str, dict[tuple, list[float]]] = {first: defaultdict(list), second: defaultdict(list)}
-    for r in episodes:
-        if r["label"] in per and r["kind"] == kind:
+    for r in rows:
+        cell = (r["mass"], r["friction"], r["level"])
+        if by_episode:
             for s, ret in zip(r["seeds"], r["returns"], strict=True):
-                per[r["label"]][(r["mass"], r["friction"], r["level"], s)].append(ret)
+                per[r["label"]][(*cell, s)].append(ret)
+        else:
+            per[r["label"]][cell].append(_cell_mean(r))
     shared = sorted(set(per[first]) & set(per[second]))
     if not shared:
         return None
@@ -208,15 +223,15 @@ def compare_paired(
         "ci_high": high,
         "probability_of_improvement": float(out["probability_of_improvement"]),
         "conditions": len(shared),
-        "significant": not low <= 0.0 <= high,
+        "unit": "cell × episode seed" if by_episode else "cell",
+        # a bootstrap over a handful of conditions gives an interval, not evidence
+        "significant": None if len(shared) < MIN_PAIRED_CONDITIONS else not low <= 0.0 <= high,
     }
 
 
 def _run_means(rows: Sequence[dict], label: str, **match) -> list[float]:
     """Each run's mean episode return in the rows of ``label`` whose fields equal ``match``."""
-    return [
-        _episode_mean(r) for r in rows if r["label"] == label and all(r[k] == v for k, v in match.items())
-    ]
+    return [_cell_mean(r) for r in rows if r["label"] == label and all(r[k] == v for k, v in match.items())]
 
 
 def _fmt_ci(stats: dict) -> str:
@@ -227,7 +242,7 @@ def _fmt_ci(stats: dict) -> str:
 
 def _verdict(c: dict) -> str:
     if c["significant"] is None:
-        return "no verdict (1 run)"
+        return f"no verdict ({c['conditions']} conditions)" if "conditions" in c else "no verdict (1 run)"
     if c["significant"]:
         return "**significant**"
     if c.get("min_p", 0.0) > 0.05:
@@ -249,8 +264,14 @@ def _timing_section(training: list[dict], reference: str) -> tuple[str, dict]:
     rows, data = [], {}
     for lb in ordered_labels(by_label):
         per_1k = sorted(r["sec_per_1k_steps"] for r in by_label[lb])
-        hours = sum(r["train_time_s"] for r in by_label[lb]) / 3600
-        data[lb] = {"sec_per_1k_median": med[lb], "runs": len(per_1k), "train_hours": hours}
+        # a record rebuilt from a published table may not know a run's training time
+        known = [r["train_time_s"] for r in by_label[lb] if r.get("train_time_s") is not None]
+        hours = sum(known) / 3600
+        data[lb] = {"sec_per_1k_median": med[lb], "runs": len(per_1k), "train_hours": hours,
+                    "train_hours_runs": len(known)}  # fmt: skip
+        hours_md = "–" if not known else f"{hours:.2f}"
+        if known and len(known) < len(per_1k):
+            hours_md += f" ({len(known)} of {len(per_1k)} runs)"
         rows.append(
             [
                 lb,
@@ -258,7 +279,7 @@ def _timing_section(training: list[dict], reference: str) -> tuple[str, dict]:
                 f"{med[lb]:.2f} ({per_1k[0]:.2f}–{per_1k[-1]:.2f})",
                 f"{med[lb] / med[reference]:.2f}" if reference in med else "–",
                 f"{med[lb] / med['DDPG']:.2f}" if "DDPG" in med else "–",
-                f"{hours:.2f}",
+                hours_md,
             ]
         )
     header = ["", "runs", "s / 1k steps, median (range)", f"/ {reference}", "/ DDPG", "CPU-hours in all"]
@@ -445,11 +466,12 @@ def write_report(
             "(TorchRL `paired_comparison`)\n",
         ]
         md.append(
-            "Conditions are (cell, episode seed) pairs; each side is the mean over its runs. The interval "
-            "covers evaluation conditions, not training seeds.\n"
+            "A condition is a (cell, episode seed) pair where every run kept its episodes, else a cell "
+            "(`unit`); each side is the mean over its runs. The interval covers evaluation conditions, "
+            "not training seeds.\n"
         )
         rows = [
-            [f"{c['first']} − {c['second']}", f"{c['conditions_of']} ({c['conditions']})",
+            [f"{c['first']} − {c['second']}", f"{c['conditions_of']} ({c['conditions']} × {c['unit']})",
              f"{c['difference']:+.0f}", _interval(c), f"{c['probability_of_improvement']:.2f}", _verdict(c)]
             for c in paired
         ]  # fmt: skip

@@ -8,6 +8,7 @@ cd "$(dirname "$0")/../../.."
 STUDY="${STUDY:-outputs/study/hopper-v4}"    # the training sweep (fixed in conf/sweep/hopper_study.yaml)
 EVAL="${EVAL:-outputs/study/hopper-v4-eval}"  # the evaluation sweeps
 REPORT="${REPORT:-docs/results/hopper-v4}"
+RECORD="${RECORD:-$REPORT/record}"          # what the report reads (see torchrl_robust.evaluation.record)
 # extra Hydra overrides for the evaluation jobs (the tests shrink the grids with it)
 read -r -a EVAL_ARGS <<< "${EVAL_OVERRIDES:-}"
 export WANDB_MODE="${WANDB_MODE:-disabled}"
@@ -35,7 +36,12 @@ PY
   done
 fi
 
+if [[ $stage == record || $stage == all ]]; then
+  python -m torchrl_robust.evaluation.record --train "$STUDY" --sweep "mass_friction=$EVAL/mass_friction" \
+    --sweep "action_perturbation=$EVAL/action_perturbation" --out "$RECORD"
+fi
+
 if [[ $stage == report || $stage == all ]]; then
-  python -m torchrl_robust.evaluation.report --train "$STUDY" --grid "$EVAL/mass_friction" \
-    --actions "$EVAL/action_perturbation" --out "$REPORT"
+  python -m torchrl_robust.evaluation.report --train "$RECORD/train" --grid "$RECORD/mass_friction" \
+    --actions "$RECORD/action_perturbation" --out "$REPORT"
 fi

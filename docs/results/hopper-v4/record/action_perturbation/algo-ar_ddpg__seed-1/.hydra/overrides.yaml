@@ -1,0 +1,1 @@
+- checkpoint=outputs/study/hopper-v4/algo-ar_ddpg__seed-1

@@ -1,0 +1,1 @@
+- checkpoint=outputs/study/hopper-v4/algo-ddpg__seed-1
