@@ -111,8 +111,9 @@ def main() -> None:
     published = json.loads(_show("results.json"))["scores"]
     grid, actions = load_episodes(RECORD / "mass_friction"), load_episodes(RECORD / "action_perturbation")
     scores = run_scores(grid, actions)
-    assert len(scores) == len(published) == 8, (len(scores), len(published))
-    for (label, seed), s in scores.items():
+    rebuilt = {key: s for key, s in scores.items() if f"{key[0]}|seed={key[1]}" in published}
+    assert len(rebuilt) == len(published) == 8, (len(rebuilt), len(published))  # later runs may be beside
+    for (label, seed), s in rebuilt.items():
         for metric, value in s.items():
             expected = published[f"{label}|seed={seed}"][metric]
             assert math.isclose(value, expected, rel_tol=1e-9), (label, seed, metric, value, expected)
