@@ -165,6 +165,12 @@ def test_report_comparisons_tables_and_plots(study):
     conditions = {c["conditions_of"]: c["conditions"] for c in results["paired"]}
     assert conditions == {"mass × friction grid": 4 * 2, "vertex attacks": 1 * 2}
     assert set(results["timing"]) == {"DDPG", "EAR-DDPG"}
+    # the gait columns: length × return per step gives back the nominal return
+    assert len(results["nominal_gait"]) == 4
+    for key, g in results["nominal_gait"].items():
+        assert 1 <= g["episode_length"] <= 1000
+        nominal = results["scores"][key]["nominal"]
+        assert g["episode_length"] * g["return_per_step"] == pytest.approx(nominal, rel=1e-6)
     md = (out / "results.md").read_text()
     for heading in ("Training cost", "Robustness scores", "Return against body mass", "Action perturbations"):
         assert heading in md
