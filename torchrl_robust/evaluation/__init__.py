@@ -8,7 +8,6 @@ from torchrl_robust.evaluation.grid import (
     parse_perturbation,
 )
 from torchrl_robust.evaluation.job import find_runs, run_grid_job
-from torchrl_robust.evaluation.record import record_sweep
 from torchrl_robust.evaluation.stats import mean_ci
 from torchrl_robust.evaluation.summary import SummaryCallback, algo_label, collect_rows, write_summary
 
@@ -31,13 +30,19 @@ __all__ = [
     "write_summary",
 ]
 
-_REPORT = ("compare_across_seeds", "compare_paired", "write_report")
+# lazy, so that ``python -m torchrl_robust.evaluation.report`` (or ``.record``) does not import the
+# module twice
+_LAZY = {
+    "compare_across_seeds": "report",
+    "compare_paired": "report",
+    "write_report": "report",
+    "record_sweep": "record",
+}
 
 
 def __getattr__(name: str):
-    # lazy, so that ``python -m torchrl_robust.evaluation.report`` does not import the module twice
-    if name in _REPORT:
-        from torchrl_robust.evaluation import report
+    if name in _LAZY:
+        import importlib
 
-        return getattr(report, name)
+        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,4 @@
+- seed=2
+- algo=ar_ddpg_10
+- +sweep=hopper_study
+- logger=csv

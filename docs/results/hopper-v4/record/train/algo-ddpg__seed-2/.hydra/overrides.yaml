@@ -1,0 +1,4 @@
+- seed=2
+- algo=ddpg
+- +sweep=hopper_study
+- logger=csv
