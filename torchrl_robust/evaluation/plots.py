@@ -120,16 +120,18 @@ def plot_mass_curves(rows: list[dict], out: str | Path, friction: float = 1.0) -
                 s["ci_low"] = float(episode_ci[m].get("ci_low") or "nan")
                 s["ci_high"] = float(episode_ci[m].get("ci_high") or "nan")
         mean = np.array([s["mean"] for s in stats])
-        ax.plot(masses, mean, marker="o", label=label)
+        (line,) = ax.plot(masses, mean, marker="o", label=label)
         low = np.array([s["ci_low"] for s in stats])
         if not np.isnan(low).all():
-            ax.fill_between(masses, low, [s["ci_high"] for s in stats], alpha=0.2)
-    seeds = max(len(v) for label in _labels(rows) for v in _cell_means(rows, label).values())
+            # the band takes its line's colour (fills draw from their own colour cycle)
+            ax.fill_between(masses, low, [s["ci_high"] for s in stats], alpha=0.2, color=line.get_color())
+    counts = {len(v) for label in _labels(rows) for v in _cell_means(rows, label).values()}
+    seeds = max(counts) if len(counts) == 1 else f"{min(counts)}–{max(counts)}"
     ax.set_xlabel("body mass ×")
     ax.set_ylabel("evaluation return")
-    band = "95% CI over seeds" if seeds > 1 else "95% CI over episodes"
+    band = "95% CI over seeds" if max(counts) > 1 else "95% CI over episodes"
     envs = ", ".join(sorted({r["env"] for r in rows}))
-    ax.set_title(f"{envs}, friction × {friction:g} ({seeds} seed{'s' if seeds != 1 else ''}, {band})")
+    ax.set_title(f"{envs}, friction × {friction:g} ({seeds} seed{'s' if max(counts) != 1 else ''}, {band})")
     ax.legend()
     path = Path(out) / "mass_curves.png"
     fig.savefig(path, dpi=120, bbox_inches="tight")
@@ -141,6 +143,7 @@ def plot_learning_curves(run_dirs: dict[str, list[Path]], out: str | Path) -> Pa
     """``eval/return`` against frames from each run's ``metrics.csv``: mean over seeds, 95% CI band."""
     fig, ax = plt.subplots(figsize=(6, 4))
     drew = False
+    seen: list[float] = []  # every run's evaluations: the y range (a 2-seed t band runs far past it)
     for label, dirs in run_dirs.items():
         curves = []
         for d in dirs:
@@ -159,20 +162,24 @@ def plot_learning_curves(run_dirs: dict[str, list[Path]], out: str | Path) -> Pa
             continue
         steps = sorted(set.intersection(*(set(c) for c in curves)))
         stats = [mean_ci([c[s] for c in curves]) for s in steps]
-        ax.plot(
+        seen += [c[s] for c in curves for s in steps]
+        (line,) = ax.plot(
             steps,
             [s["mean"] for s in stats],
             label=f"{label} ({len(curves)} seed{'s' if len(curves) != 1 else ''})",
         )
         if len(curves) > 1:
-            ax.fill_between(steps, [s["ci_low"] for s in stats], [s["ci_high"] for s in stats], alpha=0.2)
+            low, high = [s["ci_low"] for s in stats], [s["ci_high"] for s in stats]
+            ax.fill_between(steps, low, high, alpha=0.2, color=line.get_color())
         drew = True
     if not drew:
         plt.close(fig)
         return None
+    margin = 0.05 * (max(seen) - min(seen) or 1.0)
+    ax.set_ylim(min(seen) - margin, max(seen) + margin)
     ax.set_xlabel("frames")
     ax.set_ylabel("evaluation return (nominal)")
-    ax.set_title("learning curves (band: 95% CI over seeds)", fontsize=9)
+    ax.set_title("learning curves (band: 95% CI over seeds, clipped to the runs' range)", fontsize=9)
     ax.legend()
     path = Path(out) / "learning_curves.png"
     fig.savefig(path, dpi=120, bbox_inches="tight")
