@@ -17,8 +17,12 @@ Two kinds of comparison, because they answer different questions:
 - **paired over test conditions** (given these trained runs, where does A beat B?):
   per (cell, episode seed), the return averaged over each algorithm's runs; the
   conditions are shared (same episode seeds everywhere), so TorchRL's
-  :func:`~torchrl.collectors.paired_comparison` applies. Its interval leaves out
-  training-seed variance and must not be read as the answer to the first question.
+  :func:`~torchrl.collectors.paired_comparison` applies. Where some run's record has
+  only cell means (:mod:`torchrl_robust.evaluation.record`), the conditions are cells.
+  Its interval leaves out training-seed variance and must not be read as the answer to
+  the first question.
+
+The inputs can be live sweep folders or a study's record in git (the same layout).
 """
 
 from __future__ import annotations
