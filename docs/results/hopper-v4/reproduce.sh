@@ -17,9 +17,9 @@ stage="${1:-all}"
 if [[ $stage == train || $stage == all ]]; then
   # 4 algorithms x 3 seeds, 300k frames each, 2 jobs at a time
   python run.py +sweep=hopper_study hydra/launcher=local logger=csv
-  # a 4th seed of the two algorithms the question is about: at 4 vs 4 runs an exact permutation
-  # test can reach p = 0.03, at 3 vs 3 it cannot go below 0.1
-  python run.py +sweep=hopper_study hydra/launcher=local logger=csv seed=3 algo=ar_ddpg,ear_ddpg
+  # seeds 3 and 4 of the two algorithms the question is about: at 3 vs 3 runs an exact permutation
+  # test cannot go below p = 0.1, at 5 vs 5 it can reach 0.008
+  python run.py +sweep=hopper_study hydra/launcher=local logger=csv seed=3,4 algo=ar_ddpg,ear_ddpg
 fi
 
 if [[ $stage == eval || $stage == all ]]; then
