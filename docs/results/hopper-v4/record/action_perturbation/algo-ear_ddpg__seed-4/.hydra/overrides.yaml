@@ -1,0 +1,3 @@
+- +sweep=action_perturbation
+- grid.workers=1
+- checkpoint=outputs/study/hopper-v4/algo-ear_ddpg__seed-4

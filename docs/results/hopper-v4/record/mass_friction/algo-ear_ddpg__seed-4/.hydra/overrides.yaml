@@ -1,0 +1,3 @@
+- +sweep=mass_friction
+- grid.workers=1
+- checkpoint=outputs/study/hopper-v4/algo-ear_ddpg__seed-4

@@ -1,0 +1,4 @@
+- seed=4
+- algo=ar_ddpg
+- +sweep=hopper_study
+- logger=csv

@@ -1,0 +1,4 @@
+- seed=4
+- algo=ear_ddpg
+- +sweep=hopper_study
+- logger=csv
