@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 from torchrl_robust.evaluation.record import SLIM_STATE_KEYS, record_sweep
 from torchrl_robust.evaluation.report import (
@@ -115,8 +116,6 @@ def test_record_is_small_additive_and_reevaluates_to_the_same_returns(study, tmp
     run = record / "train" / jobs[0]
     assert not list(run.rglob("buffer")) and (run / "metrics.csv").exists()
     (state_file,) = run.glob("checkpoints/checkpoint-*/state.pt")
-    import torch
-
     state = torch.load(state_file, weights_only=False)
     assert set(state) <= set(SLIM_STATE_KEYS) and {"actor", "critic", "run_state"} <= set(state)
     original = next(p for p in (study / "train" / jobs[0] / "checkpoints").glob("checkpoint-*"))

@@ -27,7 +27,6 @@ Perturbation kinds:
 from __future__ import annotations
 
 import itertools
-import json
 import multiprocessing as mp
 import time
 from collections.abc import Sequence
@@ -42,7 +41,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_robust.envs.mujoco_params import set_mujoco_scales
 from torchrl_robust.evaluation.stats import mean_ci
-from torchrl_robust.trainers.checkpoint import CheckpointManager
+from torchrl_robust.trainers.checkpoint import CheckpointManager, run_complete
 
 __all__ = ["PERTURBATION_KINDS", "Cell", "evaluate_grid", "first_episodes", "load_run", "parse_perturbation"]
 
@@ -141,8 +140,7 @@ def load_run(run_dir: str | Path, *, perturbable: bool = True, num_envs: int = 0
     agent.actor.load_state_dict(state["actor"])
     agent.critic.load_state_dict(state["critic"])
     agent.frames = int(state["run_state"]["frames"])
-    result = run_dir / "result.json"
-    agent.complete = result.exists() and json.loads(result.read_text()).get("status") == "complete"
+    agent.complete = run_complete(run_dir)
     return cfg, env, agent
 
 
@@ -263,8 +261,6 @@ def evaluate_grid(
             episodes=stats["n"],
         )
     state = CheckpointManager(run_dir / "checkpoints").load()[0]["run_state"]
-    result_path = run_dir / "result.json"
-    complete = result_path.exists() and json.loads(result_path.read_text()).get("status") == "complete"
     run_info = {
         "run_dir": str(run_dir),
         "algo": cfg.algo.name,
@@ -275,7 +271,7 @@ def evaluate_grid(
         "schedule": cfg.algo.schedule if cfg.algo.name == "ar_ddpg" else None,
         "search": cfg.algo.search if cfg.algo.name == "ear_ddpg" else None,
         "frames": int(state["frames"]),  # of the checkpoint evaluated
-        "complete": complete,  # False: an interrupted run's last checkpoint
+        "complete": run_complete(run_dir),  # False: an interrupted run's last checkpoint
     }
     return {
         "run": run_info,

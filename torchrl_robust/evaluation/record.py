@@ -22,7 +22,6 @@ run is not recorded.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import sys
@@ -31,7 +30,7 @@ from pathlib import Path
 import torch
 
 from torchrl_robust.evaluation.summary import _job_dirs
-from torchrl_robust.trainers.checkpoint import CheckpointManager
+from torchrl_robust.trainers.checkpoint import CheckpointManager, run_complete
 
 __all__ = ["EVAL_FILES", "SLIM_STATE_KEYS", "TRAIN_FILES", "main", "record_sweep"]
 
@@ -39,11 +38,6 @@ TRAIN_FILES = (".hydra/overrides.yaml", "config.yaml", "result.json", "metrics.c
 EVAL_FILES = (".hydra/overrides.yaml", "grid.json", "grid.csv")
 # what load_run and the adversary's evaluation read from a checkpoint
 SLIM_STATE_KEYS = ("run_state", "actor", "critic", "adversary", "obs_norm", "config")
-
-
-def _finished_training(job: Path) -> bool:
-    result = job / "result.json"
-    return result.exists() and json.loads(result.read_text()).get("status") == "complete"
 
 
 def _replace_dir(tmp: Path, final: Path) -> None:
@@ -92,7 +86,7 @@ def record_sweep(sweep_dir: str | Path, out_dir: str | Path, *, training: bool) 
     out = Path(out_dir)
     recorded = []
     for job in _job_dirs(Path(sweep_dir)):
-        done = _finished_training(job) if training else (job / "grid.json").exists()
+        done = run_complete(job) if training else (job / "grid.json").exists()
         if not done:
             continue
         out.mkdir(parents=True, exist_ok=True)

@@ -8,6 +8,7 @@ removed after the switch.
 
 from __future__ import annotations
 
+import json
 import os
 import random
 import shutil
@@ -18,7 +19,19 @@ import numpy as np
 import torch
 from torchrl.data import ReplayBuffer
 
-__all__ = ["CheckpointManager", "get_rng_state", "set_rng_state"]
+__all__ = ["CheckpointManager", "get_rng_state", "run_complete", "set_rng_state"]
+
+
+def run_complete(run_dir: str | os.PathLike) -> bool:
+    """Whether a training run finished: its ``result.json`` (written last) says ``complete``.
+
+    Examples:
+        >>> import tempfile
+        >>> run_complete(tempfile.mkdtemp())
+        False
+    """
+    result = Path(run_dir) / "result.json"
+    return result.exists() and json.loads(result.read_text()).get("status") == "complete"
 
 
 def get_rng_state() -> dict[str, Any]:

@@ -24,10 +24,10 @@ fi
 
 if [[ $stage == eval || $stage == all ]]; then
   runs=$(python - "$STUDY" <<'PY'
-import json, sys
+import sys
 from pathlib import Path
-done = [p.parent for p in sorted(Path(sys.argv[1]).glob("*/result.json"))
-        if json.loads(p.read_text()).get("status") == "complete"]
+from torchrl_robust.trainers.checkpoint import run_complete
+done = [p.parent for p in sorted(Path(sys.argv[1]).glob("*/result.json")) if run_complete(p.parent)]
 print(",".join(str(p) for p in done))
 PY
 )
