@@ -72,13 +72,75 @@ def test_compose_errors(override, match):
 @pytest.mark.parametrize(
     ("overrides", "match"),
     [
+        # Enum choices: OmegaConf names the bad value and the valid ones at compose time
+        (["algo=ar_ddpg", "algo.schedule=sometimes"], ["sometimes", "alternate", "extra"]),
+        (["algo=ear_ddpg", "algo.search=grid"], ["grid", "exhaustive", "sign", "auto"]),
+        (["exploration.noise=pink"], ["pink", "gaussian", "ou"]),
+        (["network.critic_activation=gelu"], ["gelu", "relu", "silu"]),
+        (["logger=csv", "logger.backend=tensorboard"], ["tensorboard", "wandb"]),
+        (["device=tpu"], ["tpu", "cpu", "cuda", "auto"]),
+        # one schema per algorithm: another algorithm's knob is an unknown key, not a silent no-op
+        (["algo=ddpg", "algo.update_ratio=10"], ["update_ratio"]),
+        (["algo=ear_ddpg", "algo.schedule=alternate"], ["schedule"]),
+        (["algo=ar_ddpg", "algo.search=sign"], ["search"]),
+    ],
+)
+def test_choice_and_schema_errors_at_compose_time(overrides, match):
+    with pytest.raises(ConfigCompositionException) as info:
+        _compose(*overrides)
+    text = str(info.value) + str(info.value.__cause__)
+    for word in match:
+        assert word in text, (word, text)
+
+
+def test_each_algorithm_gets_its_own_schema_and_typed_choices():
+    from torchrl_robust.config import ARDDPGConfig, DDPGConfig, EARDDPGConfig, Schedule
+
+    ar = to_config(_compose("algo=ar_ddpg_10", "algo.schedule=alternate"))
+    assert type(ar.algo) is ARDDPGConfig and ar.algo.update_ratio == 10
+    assert ar.algo.schedule is Schedule.alternate and ar.algo.schedule == "alternate"
+    assert f"{ar.algo.schedule}" == "alternate" and str(ar.algo.schedule) == "alternate"
+    assert type(to_config(_compose("algo=ddpg")).algo) is DDPGConfig
+    assert type(to_config(_compose("algo=ear_ddpg")).algo) is EARDDPGConfig
+
+
+@pytest.mark.parametrize("override", ["+algo.alpah=0.3", "+alpah=0.3", "+env.reward_scael=1"])
+def test_force_added_typos_are_rejected(override):
+    """Hydra's + adds a key past the schema; the typed config must not drop it silently."""
+    with pytest.raises(ValueError, match=r"unknown config key\(s\) \[.*" + override[1:].split("=")[0]):
+        to_config(_compose(override))
+
+
+def test_saved_flat_configs_of_earlier_runs_still_load():
+    """Runs recorded before the per-algorithm schemas carried every algorithm's fields."""
+    from torchrl_robust.config import config_to_dict
+
+    legacy = {
+        "algo": {
+            "name": "ddpg", "update_ratio": 1, "schedule": "extra", "search": "exhaustive",
+            "max_vertices": 4096, "alpha_curriculum": False, "curriculum_step": 0.001,
+            "curriculum_every": 5000,
+        },
+        "alpha": 0.1,
+    }  # fmt: skip
+    cfg = to_config(legacy)
+    assert config_to_dict(cfg)["algo"] == {"name": "ddpg"}
+    legacy["algo"].update(name="ar_ddpg", update_ratio=10)
+    assert to_config(legacy).algo.update_ratio == 10
+    with pytest.raises(Exception, match="alpah"):
+        to_config({"algo": {"name": "ear_ddpg", "alpah": 0.3}})  # a typo is still an error
+    with pytest.raises(ValueError, match=r"algo.name='sac' is not one of"):
+        to_config({"algo": {"name": "sac"}})
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
         (["alpha=1.5"], r"alpha=1.5 is outside \[0, 1\]"),
         (["compile=max"], r"compile='max' is not one of \['none', 'default', 'reduce-overhead'\]"),
         (["alpha=-0.1"], r"alpha=-0.1 is outside"),
         (["algo=ar_ddpg", "algo.update_ratio=0"], "algo.update_ratio=0 must be >= 1"),
         (["env.name=NoSuchEnv-v0"], "env.name='NoSuchEnv-v0' is not a registered gymnasium env"),
-        (["algo.schedule=sometimes"], "algo.schedule='sometimes' is not one of"),
-        (["algo.search=grid"], "algo.search='grid' is not one of"),
         (["train.total_frames=1001"], "not a multiple of train.frames_per_batch"),
         (["exploration.noise=ou"], "exploration.noise='ou' with exploration.target='mixed'"),
         (["optim.buffer_size=10"], "optim.buffer_size=10 is smaller than optim.batch_size"),

@@ -75,7 +75,14 @@ def test_curriculum_alpha_is_consistent_at_start_and_after_resume(tmp_path):
     expected = training_alpha(cfg, 550)
     assert expected == pytest.approx(0.05)
     assert mix_transform(second.env).alpha == pytest.approx(expected)
-    assert second.loss.alpha == pytest.approx(expected) == second.agent.vertex.alpha
+    assert second.loss.alpha == pytest.approx(expected) == second.agent.adversary.alpha
+    # one owner: every training component reads the same schedule object, the attack its own
+    owner = second.alpha
+    assert mix_transform(second.env).alpha_schedule is owner
+    assert second.loss.alpha_schedule is owner and second.agent.adversary.alpha_schedule is owner
+    assert second.agent.attack.alpha_schedule is not owner and second.agent.attack.alpha == 0.1
+    owner.step(5000)  # the curriculum moves every component at once
+    assert mix_transform(second.env).alpha == second.loss.alpha == second.agent.adversary.alpha == 0.1
 
 
 def test_metrics_rows_of_an_interrupted_attempt_are_dropped(tmp_path):

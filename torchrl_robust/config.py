@@ -2,8 +2,15 @@
 
 The YAML files under ``conf/`` fill these dataclasses; because the schema is
 structured, a typo (``algo.alpah=0.1``) or a wrong type fails at compose time,
-and :func:`validate_config` rejects bad values (α outside ``[0, 1]``,
+a choice outside its :class:`~enum.Enum` (``algo.schedule=sometimes``) fails there
+too, and :func:`validate_config` rejects bad values (α outside ``[0, 1]``,
 ``update_ratio < 1``, an unknown env) before any work starts.
+
+Each algorithm has its own schema (:class:`DDPGConfig`, :class:`ARDDPGConfig`,
+:class:`EARDDPGConfig`, all :class:`AlgoConfig`), registered in the ``algo`` config
+group, so ``algo=ddpg algo.update_ratio=10`` is an unknown key, not a silent no-op.
+This module is the bottom layer of the application: it imports nothing of the
+package but the mixing-coefficient check.
 
 Defaults follow the EAR-DDPG author's code (johnny-kim11/Accelerating-Action-
 Robust-Deep-Deterministic-Policy-Gradient) unless a comment names another source;
@@ -16,71 +23,189 @@ from __future__ import annotations
 import hashlib
 import re
 from dataclasses import dataclass, field
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig, OmegaConf
-
-from torchrl_robust.modules.vertex_adversary import SEARCH_STRATEGIES
+from omegaconf import MISSING, DictConfig, OmegaConf
 
 __all__ = [
-    "ALGORITHMS",
+    "ALGO_CONFIGS",
+    "PERTURBATION_KINDS",
+    "ARDDPGConfig",
+    "Activation",
     "AlgoConfig",
     "Config",
+    "DDPGConfig",
+    "Device",
+    "EARDDPGConfig",
     "EnvConfig",
     "ExplorationConfig",
     "GridConfig",
     "LoggerConfig",
     "NetworkConfig",
+    "Noise",
+    "NoiseTarget",
     "OptimConfig",
+    "RobustAlgoConfig",
+    "Schedule",
+    "Search",
     "TrainConfig",
     "compose_config",
     "config_differences",
+    "config_to_dict",
+    "parse_perturbation",
     "register_configs",
     "short_dirname",
     "to_config",
     "validate_config",
 ]
 
-ALGORITHMS = ("ddpg", "ar_ddpg", "ear_ddpg")
-SCHEDULES = ("alternate", "extra")
-COMPILE_MODES = ("none", "default", "reduce-overhead")
-ACTIVATIONS = ("relu", "tanh", "silu", "elu")
+COMPILE_MODES = ("none", "default", "reduce-overhead")  # a str: "reduce-overhead" is no Enum name
+
+
+class _Choice(str, Enum):
+    """An Enum whose members are their own strings: ``Schedule.extra == "extra"``, ``f"{m}"`` is the value.
+
+    OmegaConf rejects any other value at compose time, naming the valid ones.
+    """
+
+    def __str__(self) -> str:
+        return self.value
+
+    __format__ = str.__format__
+
+
+class Schedule(_Choice):
+    """AR-DDPG's update schedule (see :class:`ARDDPGConfig`)."""
+
+    alternate = "alternate"
+    extra = "extra"
+
+
+class Search(_Choice):
+    """The vertex search (see :class:`~torchrl_robust.VertexAdversaryModule`)."""
+
+    exhaustive = "exhaustive"
+    sign = "sign"
+    auto = "auto"
+
+
+class Noise(_Choice):
+    """Exploration noise kind."""
+
+    gaussian = "gaussian"
+    ou = "ou"
+
+
+class NoiseTarget(_Choice):
+    """Which action the exploration noise is added to."""
+
+    mixed = "mixed"
+    protagonist = "protagonist"
+
+
+class Activation(_Choice):
+    """MLP activations."""
+
+    relu = "relu"
+    tanh = "tanh"
+    silu = "silu"
+    elu = "elu"
+
+
+class Device(_Choice):
+    """Where the networks run (``auto``: cuda when available)."""
+
+    cpu = "cpu"
+    cuda = "cuda"
+    auto = "auto"
+
+
+class LoggerBackend(_Choice):
+    """Where metrics go besides ``result.json``."""
+
+    wandb = "wandb"
+    csv = "csv"
+    none = "none"
 
 
 @dataclass
 class AlgoConfig:
-    """Which algorithm, and its own knobs.
+    """The base of every algorithm's schema: its registered ``name``.
+
+    The ``algo`` config group selects one subclass; its fields are that algorithm's
+    knobs only. :mod:`torchrl_robust.algorithms` maps ``name`` to the algorithm object.
+    """
+
+    name: str = MISSING
+
+
+@dataclass
+class DDPGConfig(AlgoConfig):
+    """Nominal DDPG: trains with α = 0, no adversary; evaluated against the attack at ``alpha``."""
+
+    name: str = "ddpg"
+
+
+@dataclass
+class RobustAlgoConfig(AlgoConfig):
+    """What every action-robust algorithm shares: the α curriculum.
 
     Attributes:
-        name: ``ddpg`` (nominal training; evaluated against the same attack),
-            ``ar_ddpg`` (learned adversary, Tessler et al. 2019) or ``ear_ddpg``
-            (vertex adversary, Kim & Shibuya 2026).
-        update_ratio: AR-DDPG's K, protagonist updates per adversary update.
-        schedule: AR-DDPG's schedule. ``alternate`` (Tessler's code): every
-            gradient step updates the critic and exactly one player, the adversary
-            when ``step % (K + 1) == 0``; 10:1 and 1:1 then cost the same.
-            ``extra``: the protagonist updates every step and the adversary once
-            every K steps on top; this is the cost the paper's Table 1 implies
-            (1:1 ≈ 1.78× 10:1).
-        search: EAR-DDPG's vertex search: ``exhaustive``, ``sign`` or ``auto``
-            (exhaustive up to 256 vertices, sign beyond; Humanoid needs it).
-        max_vertices: exhaustive search limit (4096 = N ≤ 12).
         alpha_curriculum: EAR author's α schedule (off by default, not in the
             paper): α = min(alpha, curriculum_step · ⌊frames / curriculum_every⌋).
         curriculum_step: α increment of the curriculum.
         curriculum_every: frames between curriculum increments.
     """
 
-    name: str = "ear_ddpg"
-    update_ratio: int = 1
-    schedule: str = "extra"
-    search: str = "exhaustive"
-    max_vertices: int = 4096
     alpha_curriculum: bool = False
     curriculum_step: float = 0.001
     curriculum_every: int = 5000
+
+
+@dataclass
+class ARDDPGConfig(RobustAlgoConfig):
+    """AR-DDPG (Tessler et al. 2019): a learned adversary actor.
+
+    Attributes:
+        update_ratio: K, protagonist updates per adversary update.
+        schedule: ``alternate`` (Tessler's code): every gradient step updates the
+            critic and exactly one player, the adversary when ``step % (K + 1) == 0``;
+            10:1 and 1:1 then cost the same. ``extra``: the protagonist updates every
+            step and the adversary once every K steps on top; this is the cost the
+            paper's Table 1 implies (1:1 ≈ 1.78× 10:1).
+    """
+
+    name: str = "ar_ddpg"
+    update_ratio: int = 1
+    schedule: Schedule = Schedule.extra
+
+
+@dataclass
+class EARDDPGConfig(RobustAlgoConfig):
+    """EAR-DDPG (Kim & Shibuya 2026): the worst vertex of the action box, no adversary network.
+
+    Attributes:
+        search: ``exhaustive``, ``sign`` or ``auto`` (exhaustive up to 256 vertices,
+            sign beyond; Humanoid needs it).
+        max_vertices: exhaustive search limit (4096 = N ≤ 12).
+    """
+
+    name: str = "ear_ddpg"
+    search: Search = Search.exhaustive
+    max_vertices: int = 4096
+
+
+# name -> schema; the ``algo`` config group's ``<name>_schema`` nodes
+ALGO_CONFIGS: dict[str, type[AlgoConfig]] = {c.name: c for c in (DDPGConfig, ARDDPGConfig, EARDDPGConfig)}
+# fields every algorithm's config carried before the per-algorithm schemas (checkpoints
+# and records written before then): dropped where the algorithm has no such field
+_LEGACY_ALGO_FIELDS = (
+    "update_ratio", "schedule", "search", "max_vertices", "alpha_curriculum", "curriculum_step",
+    "curriculum_every",
+)  # fmt: skip
 
 
 @dataclass
@@ -133,8 +258,8 @@ class NetworkConfig:
 
     actor_cells: list[int] = field(default_factory=lambda: [400, 300])
     critic_cells: list[int] = field(default_factory=lambda: [400, 300])
-    actor_activation: str = "relu"
-    critic_activation: str = "silu"
+    actor_activation: Activation = Activation.relu
+    critic_activation: Activation = Activation.silu
 
 
 @dataclass
@@ -164,8 +289,8 @@ class ExplorationConfig:
         ou_dt: OU time step.
     """
 
-    noise: str = "gaussian"
-    target: str = "mixed"
+    noise: Noise = Noise.gaussian
+    target: NoiseTarget = NoiseTarget.mixed
     sigma: float = 0.1
     ou_theta: float = 0.15
     ou_dt: float = 0.01
@@ -211,7 +336,7 @@ class LoggerConfig:
         mode: wandb mode; ``None`` reads ``WANDB_MODE`` and falls back to ``offline``.
     """
 
-    backend: str = "wandb"
+    backend: LoggerBackend = LoggerBackend.wandb
     project: str = "torchrl_robust"
     mode: str | None = None
 
@@ -263,12 +388,13 @@ class Config:
 
     alpha: float = 0.1
     seed: int = 0
-    device: str = "cpu"
+    device: Device = Device.cpu
     resume: bool = True
     threads: int = 1
     compile: str = "none"
     checkpoint: str | None = None
     grid: GridConfig = field(default_factory=GridConfig)
+    # the base type, so that the algo group can merge any algorithm's schema in
     algo: AlgoConfig = field(default_factory=AlgoConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
@@ -338,12 +464,100 @@ def to_config(cfg: Config | DictConfig | dict) -> Config:
     """
     if isinstance(cfg, Config):
         return cfg
-    return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(Config), cfg))
+    if not isinstance(cfg, DictConfig):
+        cfg = OmegaConf.create(cfg)
+    base = OmegaConf.structured(Config)
+    algo = OmegaConf.select(cfg, "algo")
+    if algo is not None and OmegaConf.get_type(algo) in (dict, None, AlgoConfig):
+        # a plain container (a saved config.yaml, a dict): give it its algorithm's schema
+        name = OmegaConf.select(cfg, "algo.name")
+        if name not in ALGO_CONFIGS:
+            raise ValueError(f"algo.name={name!r} is not one of {sorted(ALGO_CONFIGS)}.")
+        schema = ALGO_CONFIGS[name]
+        cfg = cfg.copy()
+        with _open(cfg):
+            for key in _LEGACY_ALGO_FIELDS:
+                if key in cfg.algo and key not in schema.__dataclass_fields__:
+                    del cfg.algo[key]
+        base = OmegaConf.merge(base, {"algo": OmegaConf.structured(schema)})
+    merged = OmegaConf.merge(base, cfg)
+    unknown = _unknown_keys(merged)
+    if unknown:
+        # Hydra's ``+key=value`` force-adds keys past the schema, and to_object would drop them
+        raise ValueError(
+            f"unknown config key(s) {unknown}: not in the schema (torchrl_robust.config); "
+            "check the spelling, or the algo group (each algorithm has its own keys)."
+        )
+    return OmegaConf.to_object(merged)
+
+
+def _unknown_keys(node: DictConfig, prefix: str = "") -> list[str]:
+    import dataclasses
+    import difflib
+
+    found = []
+    schema = OmegaConf.get_type(node)
+    fields = {f.name for f in dataclasses.fields(schema)} if dataclasses.is_dataclass(schema) else None
+    for key in node.keys():
+        if fields is not None and key not in fields:
+            close = difflib.get_close_matches(str(key), sorted(fields), n=1)
+            found.append(f"{prefix}{key}" + (f" (did you mean {prefix}{close[0]}?)" if close else ""))
+            continue
+        child = node._get_node(key)
+        if isinstance(child, DictConfig) and not child._is_missing() and not child._is_none():
+            found.extend(_unknown_keys(child, f"{prefix}{key}."))
+    return found
+
+
+def _open(cfg: DictConfig):
+    from omegaconf import open_dict
+
+    return open_dict(cfg)
+
+
+def config_to_dict(cfg: Config | DictConfig) -> dict[str, Any]:
+    """A plain ``dict`` of ``cfg`` (Enum choices as strings): for ``config.yaml``, wandb and checkpoints.
+
+    Examples:
+        >>> config_to_dict(to_config({"algo": {"name": "ar_ddpg"}}))["algo"]
+        {'name': 'ar_ddpg', 'alpha_curriculum': False, 'curriculum_step': 0.001, 'curriculum_every': 5000, \
+'update_ratio': 1, 'schedule': 'extra'}
+    """
+    node = cfg if isinstance(cfg, DictConfig) else OmegaConf.structured(cfg)
+    return OmegaConf.to_container(node, resolve=True, enum_to_str=True)
+
+
+PERTURBATION_KINDS = ("none", "random_action", "nr_random", "vertex")
+
+
+def parse_perturbation(spec: str) -> tuple[str, float]:
+    """``"vertex:0.1"`` → ``("vertex", 0.1)``; ``"none"`` → ``("none", 0.0)``.
+
+    Kinds (see :mod:`torchrl_robust.evaluation.grid`): ``none``, ``random_action:p``,
+    ``nr_random:α``, ``vertex:α``.
+
+    Raises:
+        ValueError: an unknown kind or a level outside ``[0, 1]``.
+
+    Examples:
+        >>> parse_perturbation("vertex:0.1"), parse_perturbation("none")
+        (('vertex', 0.1), ('none', 0.0))
+    """
+    kind, _, level = str(spec).partition(":")
+    if kind not in PERTURBATION_KINDS:
+        raise ValueError(f"perturbation {spec!r}: kind {kind!r} is not one of {list(PERTURBATION_KINDS)}.")
+    if kind == "none":
+        return kind, 0.0
+    try:
+        value = float(level)
+    except ValueError:
+        raise ValueError(f"perturbation {spec!r} needs a level, e.g. '{kind}:0.1'.") from None
+    if not 0 <= value <= 1:
+        raise ValueError(f"perturbation {spec!r}: level {value} is outside [0, 1].")
+    return kind, value
 
 
 def _validate_grid(grid: GridConfig) -> None:
-    from torchrl_robust.evaluation.grid import parse_perturbation
-
     for key in ("episodes", "workers"):
         if getattr(grid, key) < 1:
             raise ValueError(f"grid.{key}={getattr(grid, key)} must be >= 1.")
@@ -366,7 +580,11 @@ def register_configs() -> None:
     per run named after the run: ``'hydra.sweep.subdir="${trr_basename:${checkpoint}}"'``
     (stable when the list of runs grows, unlike the job number).
     """
-    ConfigStore.instance().store(name="base_config", node=Config)
+    store = ConfigStore.instance()
+    store.store(name="base_config", node=Config)
+    for name, schema in ALGO_CONFIGS.items():
+        # conf/algo/<name>.yaml starts from it: ``defaults: [<name>_schema, _self_]``
+        store.store(group="algo", name=f"{name}_schema", node=schema)
     if not OmegaConf.has_resolver("trr_dirname"):
         OmegaConf.register_new_resolver("trr_dirname", short_dirname)
     if not OmegaConf.has_resolver("trr_basename"):
@@ -413,11 +631,6 @@ def config_differences(saved: dict, current: dict, prefix: str = "") -> list[str
     return diffs
 
 
-def _choice(value: Any, allowed: tuple[str, ...], key: str) -> None:
-    if value not in allowed:
-        raise ValueError(f"{key}={value!r} is not one of {list(allowed)}.")
-
-
 def validate_config(cfg: Config) -> None:
     """Rejects bad values with a message naming the key; called before any work.
 
@@ -429,19 +642,18 @@ def validate_config(cfg: Config) -> None:
     from torchrl_robust.modules.mixing import check_alpha
 
     check_alpha(cfg.alpha, "alpha")
-    _choice(cfg.compile, COMPILE_MODES, "compile")
-    _choice(cfg.algo.name, ALGORITHMS, "algo.name")
-    _choice(cfg.algo.schedule, SCHEDULES, "algo.schedule")
-    _choice(cfg.algo.search, SEARCH_STRATEGIES, "algo.search")
-    _choice(cfg.exploration.noise, ("gaussian", "ou"), "exploration.noise")
-    _choice(cfg.exploration.target, ("mixed", "protagonist"), "exploration.target")
-    _choice(cfg.logger.backend, ("wandb", "csv", "none"), "logger.backend")
-    _choice(cfg.device, ("cpu", "cuda", "auto"), "device")
-    for key in ("actor_activation", "critic_activation"):
-        _choice(getattr(cfg.network, key), ACTIVATIONS, f"network.{key}")
-    if cfg.algo.update_ratio < 1:
+    # the other choices are Enums: OmegaConf has rejected a bad one at compose time
+    if cfg.compile not in COMPILE_MODES:
+        raise ValueError(f"compile={cfg.compile!r} is not one of {list(COMPILE_MODES)}.")
+    if type(cfg.algo) not in ALGO_CONFIGS.values():
         raise ValueError(
-            f"algo.update_ratio={cfg.algo.update_ratio} must be >= 1 (K protagonist updates per "
+            f"algo={cfg.algo!r} is not one of the algorithms' schemas: select one with "
+            f"algo=<{'|'.join(ALGO_CONFIGS)}>."
+        )
+    algo = cfg.algo
+    if isinstance(algo, ARDDPGConfig) and algo.update_ratio < 1:
+        raise ValueError(
+            f"algo.update_ratio={algo.update_ratio} must be >= 1 (K protagonist updates per "
             "adversary update: 10 for 10:1, 1 for 1:1)."
         )
     if cfg.env.name not in gym.registry:
@@ -463,7 +675,7 @@ def validate_config(cfg: Config) -> None:
             raise ValueError(f"{key}={value} must be positive.")
     if cfg.exploration.sigma < 0:
         raise ValueError(f"exploration.sigma={cfg.exploration.sigma} must be >= 0.")
-    if cfg.exploration.noise == "ou" and cfg.exploration.target == "mixed":
+    if cfg.exploration.noise == Noise.ou and cfg.exploration.target == NoiseTarget.mixed:
         raise ValueError(
             "exploration.noise='ou' with exploration.target='mixed' is not supported: OU noise is "
             "applied to the protagonist's action (Tessler); use exploration.target=protagonist, or "
@@ -496,12 +708,16 @@ def validate_config(cfg: Config) -> None:
         raise ValueError(f"env.reward_scale={cfg.env.reward_scale} must be positive (1.0 = unscaled).")
     if cfg.env.max_episode_steps is not None and cfg.env.max_episode_steps < 1:
         raise ValueError(f"env.max_episode_steps={cfg.env.max_episode_steps} must be >= 1 (or null).")
-    if cfg.algo.max_vertices < 1:
-        raise ValueError(f"algo.max_vertices={cfg.algo.max_vertices} must be >= 1.")
-    if cfg.algo.alpha_curriculum and not (cfg.algo.curriculum_step > 0 and cfg.algo.curriculum_every > 0):
+    if isinstance(algo, EARDDPGConfig) and algo.max_vertices < 1:
+        raise ValueError(f"algo.max_vertices={algo.max_vertices} must be >= 1.")
+    if (
+        isinstance(algo, RobustAlgoConfig)
+        and algo.alpha_curriculum
+        and not (algo.curriculum_step > 0 and algo.curriculum_every > 0)
+    ):
         raise ValueError(
-            f"algo.curriculum_step={cfg.algo.curriculum_step} and algo.curriculum_every="
-            f"{cfg.algo.curriculum_every} must be positive with algo.alpha_curriculum=true."
+            f"algo.curriculum_step={algo.curriculum_step} and algo.curriculum_every="
+            f"{algo.curriculum_every} must be positive with algo.alpha_curriculum=true."
         )
     _validate_grid(cfg.grid)
     for key in ("init_random_frames", "eval_every"):

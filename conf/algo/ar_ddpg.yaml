@@ -5,6 +5,10 @@
 #               the cost the EAR-DDPG paper's Table 1 implies (AR 1:1 6.54 s vs 10:1 3.67 s).
 #   alternate - Tessler's code: each gradient step updates the critic plus exactly one player;
 #               10:1 and 1:1 then cost the same per step (Tessler's paper's setting).
-name: ar_ddpg
+# Schema: torchrl_robust.config.ARDDPGConfig (any other key is an error).
+defaults:
+  - ar_ddpg_schema
+  - _self_
+
 update_ratio: 1
 schedule: extra

@@ -1,2 +1,5 @@
 # Nominal DDPG: trains with alpha = 0 (no adversary); evaluated against the vertex attack at `alpha`.
-name: ddpg
+# Schema: torchrl_robust.config.DDPGConfig (any other key is an error).
+defaults:
+  - ddpg_schema
+  - _self_

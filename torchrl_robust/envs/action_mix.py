@@ -10,14 +10,15 @@ from torchrl.envs.transforms import Transform
 from torchrl.envs.utils import ExplorationType, exploration_type
 
 from torchrl_robust._specs import bounded_action_spec
-from torchrl_robust.modules.mixing import check_alpha, mix_actions
+from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule, as_alpha_schedule
+from torchrl_robust.modules.mixing import mix_actions
 
 __all__ = ["ActionMixTransform"]
 
 _NOISE_FREE = (ExplorationType.DETERMINISTIC, ExplorationType.MEAN, ExplorationType.MODE)
 
 
-class ActionMixTransform(Transform):
+class ActionMixTransform(AlphaReader, Transform):
     """Executes ``(1-α)·action + α·adversary_action`` in the wrapped env (the NR-MDP).
 
     The transform adds ``adversary_action_key`` to the env's ``full_action_spec``
@@ -35,13 +36,16 @@ class ActionMixTransform(Transform):
       so after ``step_mdp`` the root ``executed_action_key`` of a step holds the
       *previous* executed action (zeros right after a reset).
 
-    Setting ``alpha`` to ``0`` turns mixing off without rebuilding the env: the
+    α is read from an :class:`~torchrl_robust.AlphaSchedule` at every step: pass the
+    schedule the losses and the adversary read too, and one ``schedule.step(frames)``
+    moves them all. Setting ``alpha`` to ``0`` turns mixing off without rebuilding the env: the
     protagonist then acts alone and ``adversary_action_key`` may be absent. With
     ``alpha > 0`` a step without ``adversary_action_key`` raises, it is never
     silently executed unmixed.
 
     Args:
-        alpha: the NR-MDP mixing coefficient in ``[0, 1]``.
+        alpha: the NR-MDP mixing coefficient in ``[0, 1]``, or the run's shared
+            :class:`~torchrl_robust.AlphaSchedule`.
 
     Keyword Args:
         noise_std: standard deviation of Gaussian exploration noise added to the
@@ -72,7 +76,7 @@ class ActionMixTransform(Transform):
 
     def __init__(
         self,
-        alpha: float = 0.1,
+        alpha: float | AlphaSchedule = 0.1,
         *,
         action_key: NestedKey = "action",
         adversary_action_key: NestedKey = "adversary_action",
@@ -93,16 +97,7 @@ class ActionMixTransform(Transform):
         self.noise_std = float(noise_std)
         self.explore = True
         self._box = None
-        self.alpha = alpha
-
-    @property
-    def alpha(self) -> float:
-        """The mixing coefficient; ``0`` lets the protagonist act alone."""
-        return self._alpha
-
-    @alpha.setter
-    def alpha(self, value: float) -> None:
-        self._alpha = float(check_alpha(value))
+        self.alpha_schedule = as_alpha_schedule(alpha)
 
     def _executed(self, tensordict: TensorDictBase):
         action = tensordict.get(self.action_key)

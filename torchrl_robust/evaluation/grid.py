@@ -39,33 +39,15 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_robust.algorithms import make_algorithm
+from torchrl_robust.config import PERTURBATION_KINDS, parse_perturbation, to_config
 from torchrl_robust.envs.mujoco_params import set_mujoco_scales
 from torchrl_robust.evaluation.stats import mean_ci
 from torchrl_robust.trainers.checkpoint import CheckpointManager, run_complete
+from torchrl_robust.trainers.factories import mix_transform
+from torchrl_robust.trainers.runs import load_run
 
 __all__ = ["PERTURBATION_KINDS", "Cell", "evaluate_grid", "first_episodes", "load_run", "parse_perturbation"]
-
-PERTURBATION_KINDS = ("none", "random_action", "nr_random", "vertex")
-
-
-def parse_perturbation(spec: str) -> tuple[str, float]:
-    """``"vertex:0.1"`` → ``("vertex", 0.1)``; ``"none"`` → ``("none", 0.0)``.
-
-    Raises:
-        ValueError: an unknown kind or a level outside ``[0, 1]``.
-    """
-    kind, _, level = str(spec).partition(":")
-    if kind not in PERTURBATION_KINDS:
-        raise ValueError(f"perturbation {spec!r}: kind {kind!r} is not one of {list(PERTURBATION_KINDS)}.")
-    if kind == "none":
-        return kind, 0.0
-    try:
-        value = float(level)
-    except ValueError:
-        raise ValueError(f"perturbation {spec!r} needs a level, e.g. '{kind}:0.1'.") from None
-    if not 0 <= value <= 1:
-        raise ValueError(f"perturbation {spec!r}: level {value} is outside [0, 1].")
-    return kind, value
 
 
 @dataclass(frozen=True)
@@ -106,55 +88,15 @@ class _RandomAdversary(TensorDictModuleBase):
         return td
 
 
-def load_run(run_dir: str | Path, *, perturbable: bool = True, num_envs: int = 0):
-    """Rebuilds a finished run's env (with a ``MujocoPerturbation``) and networks from its last checkpoint.
-
-    Args:
-        run_dir: the run directory (``config.yaml`` and ``checkpoints/``).
-        perturbable: give the env a ``MujocoPerturbation`` (at nominal factors).
-        num_envs: ``k > 0`` builds a batched env of ``k`` copies (see
-            :func:`~torchrl_robust.trainers.factories.make_env`).
-
-    Returns:
-        ``(cfg, env, agent)``; ``agent.frames`` is the checkpoint's frame count and
-        ``agent.complete`` whether the run finished (``result.json`` with status complete).
-    """
-    from omegaconf import OmegaConf
-
-    from torchrl_robust.config import to_config
-    from torchrl_robust.trainers.factories import make_agent, make_env, observation_norm
-
-    run_dir = Path(run_dir)
-    if not (run_dir / "config.yaml").exists():
-        raise FileNotFoundError(f"{run_dir} is not a run directory (no config.yaml).")
-    cfg = to_config(OmegaConf.load(run_dir / "config.yaml"))
-    loaded = CheckpointManager(run_dir / "checkpoints").load()
-    if loaded is None:
-        raise FileNotFoundError(f"{run_dir} has no checkpoint to evaluate.")
-    state = loaded[0]
-    env = make_env(cfg.env, 0.0, perturbable=perturbable, num_envs=num_envs)
-    norm = observation_norm(env)
-    if norm is not None:
-        norm.load_state_dict(state["obs_norm"])
-    agent = make_agent(cfg, env, torch.device("cpu"))
-    agent.actor.load_state_dict(state["actor"])
-    agent.critic.load_state_dict(state["critic"])
-    agent.frames = int(state["run_state"]["frames"])
-    agent.complete = run_complete(run_dir)
-    return cfg, env, agent
-
-
-def _policy(agent, cell: Cell, search: str) -> tuple[TensorDictModuleBase, float]:
-    from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
-
+def _policy(agent, cell: Cell) -> tuple[TensorDictModuleBase, float]:
     if cell.kind == "none":
         return agent.actor, 0.0
     if cell.kind == "random_action":
         return TensorDictSequential(agent.actor, _RandomAction(agent.spec, cell.level)), 0.0
     if cell.kind == "nr_random":
         return TensorDictSequential(agent.actor, _RandomAdversary(agent.spec)), cell.level
-    attack = VertexAdversaryModule(agent.critic, agent.spec, alpha=cell.level, search=search)
-    return TensorDictSequential(agent.actor, attack), cell.level
+    agent.attack.alpha = cell.level  # the run's one attack module (its own α, not the training one)
+    return TensorDictSequential(agent.actor, agent.attack), cell.level
 
 
 def first_episodes(rollout: TensorDictBase) -> tuple[list[float], list[int]]:
@@ -179,8 +121,6 @@ def first_episodes(rollout: TensorDictBase) -> tuple[list[float], list[int]]:
 
 
 def _run_cells(run_dir: str, cells: list[Cell], episodes: int, seed: int, scale_inertia: bool) -> list[dict]:
-    from torchrl_robust.trainers.factories import mix_transform
-
     torch.set_num_threads(1)
     _, env, agent = load_run(run_dir, num_envs=episodes)
     transform = mix_transform(env)
@@ -190,7 +130,7 @@ def _run_cells(run_dir: str, cells: list[Cell], episodes: int, seed: int, scale_
         set_mujoco_scales(
             env, mass_scale=cell.mass, friction_scale=cell.friction, scale_inertia=scale_inertia
         )
-        policy, alpha = _policy(agent, cell, "auto")
+        policy, alpha = _policy(agent, cell)
         transform.alpha = alpha
         env.set_seed(seed)  # copy e starts the episode a single env seeded seed + e would
         torch.manual_seed(seed)  # the random perturbations are paired across runs too
@@ -237,7 +177,7 @@ def evaluate_grid(
     kinds = [parse_perturbation(p) for p in perturbations]
     cells = [Cell(float(m), float(f), k, lv) for m, f, (k, lv) in itertools.product(masses, frictions, kinds)]
     run_dir = Path(run_dir)
-    cfg = OmegaConf.load(run_dir / "config.yaml")
+    cfg = to_config(OmegaConf.load(run_dir / "config.yaml"))
     workers = max(1, min(workers, len(cells)))
     started = time.perf_counter()
     chunks = [cells[i::workers] for i in range(workers)]
@@ -267,9 +207,7 @@ def evaluate_grid(
         "alpha": float(cfg.alpha),
         "seed": int(cfg.seed),
         "env": cfg.env.name,
-        "update_ratio": int(cfg.algo.update_ratio) if cfg.algo.name == "ar_ddpg" else None,
-        "schedule": cfg.algo.schedule if cfg.algo.name == "ar_ddpg" else None,
-        "search": cfg.algo.search if cfg.algo.name == "ear_ddpg" else None,
+        **make_algorithm(cfg.algo).run_info(),
         "frames": int(state["frames"]),  # of the checkpoint evaluated
         "complete": run_complete(run_dir),  # False: an interrupted run's last checkpoint
     }

@@ -18,6 +18,7 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 
+from torchrl_robust.algorithms import label_of
 from torchrl_robust.evaluation.stats import mean_ci
 
 __all__ = [
@@ -55,14 +56,10 @@ SUMMARY_COLUMNS = [
 def algo_label(algo: str, update_ratio: int | None = None, schedule: str | None = None) -> str:
     """A display name: ``"AR-DDPG (10:1)"``, ``"AR-DDPG (1:1, alternate)"``, ``"EAR-DDPG"``, ``"DDPG"``.
 
-    The default schedule (``extra``) is left out; ``alternate`` is named, so the two are
-    never pooled.
+    Asks the algorithm object (:func:`torchrl_robust.algorithms.label_of`); the default
+    schedule (``extra``) is left out, ``alternate`` is named, so the two are never pooled.
     """
-    if algo == "ar_ddpg":
-        ratio = f"{update_ratio}:1" if update_ratio else ""
-        parts = [p for p in (ratio, "alternate" if schedule == "alternate" else "") if p]
-        return f"AR-DDPG ({', '.join(parts)})" if parts else "AR-DDPG"
-    return {"ear_ddpg": "EAR-DDPG", "ddpg": "DDPG"}.get(algo, algo)
+    return label_of({"algo": algo, "update_ratio": update_ratio, "schedule": schedule})
 
 
 # display order of the algorithms in tables and plots; other labels follow, sorted

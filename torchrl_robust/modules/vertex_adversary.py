@@ -13,7 +13,8 @@ from torchrl.data import TensorSpec
 from torchrl.modules import MLP
 
 from torchrl_robust._specs import bounded_action_spec
-from torchrl_robust.modules.mixing import check_alpha, mix_actions
+from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule, as_alpha_schedule
+from torchrl_robust.modules.mixing import mix_actions
 
 __all__ = ["SEARCH_STRATEGIES", "VertexAdversaryModule"]
 
@@ -25,7 +26,7 @@ SearchStrategy = Literal["exhaustive", "sign", "auto"]
 _DEFAULT_BYTES_PER_PAIR = 4096
 
 
-class VertexAdversaryModule(TensorDictModuleBase):
+class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
     """Finds the worst adversarial action at a vertex of the action box (EAR-DDPG).
 
     For every state ``s`` and protagonist action ``a`` it returns
@@ -59,7 +60,8 @@ class VertexAdversaryModule(TensorDictModuleBase):
             ``action_key``, writing ``value_key``.
         action_spec: the ``Bounded`` action spec (or a ``Composite`` holding it
             under ``action_key``, e.g. ``env.full_action_spec``).
-        alpha: the NR-MDP mixing coefficient in ``[0, 1]``.
+        alpha: the NR-MDP mixing coefficient in ``[0, 1]``, or the run's shared
+            :class:`~torchrl_robust.AlphaSchedule` (read at every call).
         search: ``"exhaustive"``, ``"sign"`` or ``"auto"``.
 
     Keyword Args:
@@ -127,7 +129,7 @@ class VertexAdversaryModule(TensorDictModuleBase):
         self,
         critic: TensorDictModuleBase,
         action_spec: TensorSpec,
-        alpha: float = 0.1,
+        alpha: float | AlphaSchedule = 0.1,
         search: SearchStrategy = "exhaustive",
         *,
         action_key: NestedKey = "action",
@@ -201,7 +203,7 @@ class VertexAdversaryModule(TensorDictModuleBase):
             raise ValueError(f"screen_top_k={screen_top_k} must be >= 1.")
         self.screen = screen
         self.screen_top_k = int(screen_top_k)
-        self.alpha = alpha
+        self.alpha_schedule = as_alpha_schedule(alpha)
         self.search = search
 
     # ------------------------------------------------------------------ config
@@ -226,15 +228,6 @@ class VertexAdversaryModule(TensorDictModuleBase):
         # input row + pre- and post-activation of each layer, float32
         width = linears[0].in_features + 2 * sum(m.out_features for m in linears)
         return 4 * width
-
-    @property
-    def alpha(self) -> float:
-        """The mixing coefficient; settable (e.g. by an α curriculum), validated in [0, 1]."""
-        return self._alpha
-
-    @alpha.setter
-    def alpha(self, value: float) -> None:
-        self._alpha = float(check_alpha(value))
 
     @property
     def search(self) -> str:

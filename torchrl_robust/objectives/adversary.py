@@ -11,12 +11,13 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 from torchrl.objectives.utils import _cache_values
 
-from torchrl_robust.modules.mixing import check_alpha, mix_actions
+from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule, as_alpha_schedule
+from torchrl_robust.modules.mixing import mix_actions
 
 __all__ = ["ARDDPGAdversaryLoss"]
 
 
-class ARDDPGAdversaryLoss(LossModule):
+class ARDDPGAdversaryLoss(AlphaReader, LossModule):
     """Trains an adversary actor to minimise ``Q(s, (1-α)·π(s) + α·ā(s))``.
 
     Only the adversary's parameters receive gradients: the protagonist's action
@@ -35,7 +36,8 @@ class ARDDPGAdversaryLoss(LossModule):
         adversary_network: the adversary policy, writing ``tensor_keys.adversary_action``.
 
     Keyword Args:
-        alpha: the mixing coefficient in ``[0, 1]`` (settable later).
+        alpha: the mixing coefficient in ``[0, 1]``, or the run's shared
+            :class:`~torchrl_robust.AlphaSchedule`.
         reduction: ``"mean"`` (default), ``"sum"`` or ``"none"``.
 
     Examples:
@@ -93,24 +95,15 @@ class ARDDPGAdversaryLoss(LossModule):
         value_network: TensorDictModule,
         adversary_network: TensorDictModule,
         *,
-        alpha: float = 0.1,
+        alpha: float | AlphaSchedule = 0.1,
         reduction: str | None = None,
     ) -> None:
         super().__init__()
         self.convert_to_functional(actor_network, "actor_network")
         self.convert_to_functional(value_network, "value_network")
         self.convert_to_functional(adversary_network, "adversary_network")
-        self.alpha = alpha
+        self.alpha_schedule = as_alpha_schedule(alpha)
         self.reduction = reduction or "mean"
-
-    @property
-    def alpha(self) -> float:
-        """The mixing coefficient, validated in ``[0, 1]``."""
-        return self._alpha
-
-    @alpha.setter
-    def alpha(self, value: float) -> None:
-        self._alpha = float(check_alpha(value))
 
     @property
     def in_keys(self) -> list[NestedKey]:

@@ -12,13 +12,14 @@ from torchrl.envs.utils import step_mdp
 from torchrl.objectives import DDPGLoss
 from torchrl.objectives.utils import ValueEstimators, _cache_values, dispatch_value_estimator, distance_loss
 
-from torchrl_robust.modules.mixing import check_alpha, mix_actions
+from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule, as_alpha_schedule
+from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 
 __all__ = ["RobustDDPGLoss"]
 
 
-class RobustDDPGLoss(DDPGLoss):
+class RobustDDPGLoss(AlphaReader, DDPGLoss):
     """DDPG's actor and critic losses in the NR-MDP, against a vertex or a learned adversary.
 
     With ``ā`` the adversary's action and ``mix(a, ā) = (1-α)·a + α·ā``:
@@ -49,7 +50,11 @@ class RobustDDPGLoss(DDPGLoss):
             (EAR-DDPG), or an adversary actor writing ``tensor_keys.adversary_action``
             (AR-DDPG; this loss keeps its parameters detached and only uses its target
             copy for the TD target: train it with :class:`ARDDPGAdversaryLoss`).
-        alpha: the mixing coefficient in ``[0, 1]``; settable later (α curriculum).
+        alpha: the mixing coefficient in ``[0, 1]``, or the run's shared
+            :class:`~torchrl_robust.AlphaSchedule` (the one the env's
+            ``ActionMixTransform`` reads). ``None`` (default): the vertex adversary's
+            schedule, or 0.1 with an adversary network, or 0 without an adversary.
+            A vertex adversary always shares the loss's schedule.
         delay_adversary: keep a target copy of the adversary network (default ``True``).
         loss_function, delay_actor, delay_value, separate_losses, reduction:
             as in :class:`~torchrl.objectives.DDPGLoss`.
@@ -112,7 +117,7 @@ class RobustDDPGLoss(DDPGLoss):
         value_network: TensorDictModule,
         *,
         adversary: TensorDictModuleBase | None = None,
-        alpha: float = 0.1,
+        alpha: float | AlphaSchedule | None = None,
         loss_function: str = "l2",
         delay_actor: bool = False,
         delay_value: bool = True,
@@ -143,24 +148,26 @@ class RobustDDPGLoss(DDPGLoss):
             self.__dict__["vertex_adversary"] = adversary
         elif adversary is not None:
             self.convert_to_functional(adversary, "adversary_network", create_target_params=delay_adversary)
-        elif alpha != 0:
+        elif alpha is not None and float(alpha) != 0:
             raise ValueError(
                 f"RobustDDPGLoss(alpha={alpha}) got no adversary: pass adversary= (a "
                 "VertexAdversaryModule or an adversary actor), or alpha=0 for plain DDPG."
             )
-        self.alpha = alpha
+        vertex = self.vertex_adversary
+        if isinstance(alpha, AlphaSchedule):
+            self.alpha_schedule = alpha
+        elif vertex is not None:
+            self.alpha_schedule = vertex.alpha_schedule
+            if alpha is not None:
+                self.alpha = alpha  # the shared owner's value
+        else:
+            self.alpha_schedule = as_alpha_schedule(
+                0.0 if adversary is None else 0.1 if alpha is None else alpha
+            )
+        if vertex is not None:
+            vertex.alpha = self.alpha_schedule  # the search mixes with the loss's α, always
 
     # ------------------------------------------------------------------ config
-    @property
-    def alpha(self) -> float:
-        """The mixing coefficient, validated in ``[0, 1]``; also set on the vertex adversary."""
-        return self._alpha
-
-    @alpha.setter
-    def alpha(self, value: float) -> None:
-        self._alpha = float(check_alpha(value))
-        if self.vertex_adversary is not None:
-            self.vertex_adversary.alpha = self._alpha
 
     @property
     def has_adversary_network(self) -> bool:

@@ -1,5 +1,6 @@
-"""The trainer: factories, update schedule, checkpoints, metrics and the loop."""
+"""The trainer: factories, checkpoints, metrics, the loop, and rebuilding a run from its folder."""
 
+from torchrl_robust.algorithms import UpdateSchedule
 from torchrl_robust.trainers.checkpoint import CheckpointManager
 from torchrl_robust.trainers.evaluation import evaluate
 from torchrl_robust.trainers.factories import (
@@ -17,7 +18,7 @@ from torchrl_robust.trainers.factories import (
     observation_norm,
 )
 from torchrl_robust.trainers.metrics import MetricsLogger
-from torchrl_robust.trainers.schedule import UpdateSchedule
+from torchrl_robust.trainers.runs import load_run
 from torchrl_robust.trainers.trainer import RunState, train, training_alpha
 
 __all__ = [
@@ -27,6 +28,7 @@ __all__ = [
     "RunState",
     "UpdateSchedule",
     "evaluate",
+    "load_run",
     "make_actor",
     "make_agent",
     "make_collector",

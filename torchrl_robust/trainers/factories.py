@@ -1,7 +1,10 @@
 """``make_*`` factories: envs, networks, losses, collector, buffer, optimisers.
 
 Each takes the typed config (or the pieces it needs), so another TorchRL
-pipeline can reuse any of them without the trainer.
+pipeline can reuse any of them without the trainer. What differs between
+algorithms is asked of the run's :class:`~torchrl_robust.algorithms.Algorithm`;
+the training α is one :class:`~torchrl_robust.AlphaSchedule` that the env
+transform, the losses and the adversary all read.
 """
 
 from __future__ import annotations
@@ -10,8 +13,7 @@ from dataclasses import dataclass
 from functools import partial
 
 import torch
-from tensordict.nn import TensorDictModule, TensorDictSequential
-from torch import nn
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import (
@@ -25,19 +27,17 @@ from torchrl.envs import (
     RewardSum,
     TransformedEnv,
 )
-from torchrl.modules import (
-    MLP,
-    AdditiveGaussianModule,
-    OrnsteinUhlenbeckProcessModule,
-    TanhModule,
-    ValueOperator,
-)
+from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule, ValueOperator
+from torchrl.objectives import LossModule
 
-from torchrl_robust.config import AlgoConfig, Config, EnvConfig, NetworkConfig
+from torchrl_robust.algorithms import Algorithm, make_algorithm
+from torchrl_robust.config import Config, Device, EnvConfig, Noise, NoiseTarget
 from torchrl_robust.envs.action_mix import ActionMixTransform
 from torchrl_robust.envs.mujoco_params import MujocoPerturbation
+from torchrl_robust.modules.alpha import AlphaSchedule
+from torchrl_robust.modules.networks import make_actor, make_critic
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
-from torchrl_robust.objectives import ARDDPGAdversaryLoss, RobustDDPGLoss
+from torchrl_robust.objectives import RobustDDPGLoss
 
 __all__ = [
     "Agent",
@@ -55,21 +55,19 @@ __all__ = [
     "resolve_device",
 ]
 
-_ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "silu": nn.SiLU, "elu": nn.ELU}
-
 
 def resolve_device(name: str) -> torch.device:
     """``auto`` → cuda when available; ``cuda`` without a GPU raises a clear error."""
-    if name == "auto":
+    if name == Device.auto:
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name == "cuda" and not torch.cuda.is_available():
+    if name == Device.cuda and not torch.cuda.is_available():
         raise RuntimeError("device=cuda but torch.cuda.is_available() is False: use device=cpu or auto.")
-    return torch.device(name)
+    return torch.device(str(name))
 
 
 def make_env(
     cfg: EnvConfig,
-    alpha: float,
+    alpha: float | AlphaSchedule,
     *,
     noise_std: float = 0.0,
     obs_norm: ObservationNorm | None = None,
@@ -81,7 +79,8 @@ def make_env(
 
     Args:
         cfg: the env config.
-        alpha: the mixing coefficient of the :class:`ActionMixTransform`.
+        alpha: the mixing coefficient of the :class:`ActionMixTransform`: the run's
+            training :class:`~torchrl_robust.AlphaSchedule`, or a number (evaluation envs).
         noise_std: Gaussian exploration noise on the mixed action (training env only).
         obs_norm: an initialised ``ObservationNorm`` to copy (so an eval env uses the
             training env's statistics); with ``cfg.obs_norm`` and none given, a new one
@@ -146,96 +145,82 @@ def mix_transform(env: TransformedEnv) -> ActionMixTransform:
     raise LookupError("the env has no ActionMixTransform")
 
 
-def _mlp(out_features: int, cells: list[int], activation: str) -> MLP:
-    return MLP(out_features=out_features, num_cells=list(cells), activation_class=_ACTIVATIONS[activation])
-
-
-def make_actor(
-    spec: Bounded, cfg: NetworkConfig, *, out_key: str = "action", in_keys=("observation",)
-) -> TensorDictSequential:
-    """A deterministic policy: MLP then ``TanhModule`` into the spec's box (bounds from the spec)."""
-    param_key = f"{out_key}_param"
-    return TensorDictSequential(
-        TensorDictModule(
-            _mlp(spec.shape[-1], cfg.actor_cells, cfg.actor_activation), list(in_keys), [param_key]
-        ),
-        TanhModule([param_key], [out_key], spec=spec),
-    )
-
-
-def make_critic(cfg: NetworkConfig, in_keys=("observation", "action")) -> ValueOperator:
-    """``Q(s, a)``: an MLP on the concatenated inputs, writing ``state_action_value``."""
-    return ValueOperator(
-        _mlp(1, cfg.critic_cells, cfg.critic_activation),
-        in_keys=list(in_keys),
-        out_keys=["state_action_value"],
-    )
-
-
 @dataclass
 class Agent:
-    """The networks of a run. ``adversary`` is a network (AR-DDPG), a vertex module, or ``None``."""
+    """The networks of a run.
+
+    Attributes:
+        actor: the protagonist.
+        critic: ``Q(s, a)``.
+        adversary: the training adversary the collector policy appends to the actor:
+            a network (AR-DDPG), a vertex module (EAR-DDPG) or ``None`` (DDPG).
+        attack: the test-time attack, for every algorithm: the worst vertex on the
+            run's own critic (``search="auto"``), with its own constant α (the
+            configured ``alpha``, whatever a curriculum is at), set per evaluation.
+        spec: the protagonist's ``Bounded`` action spec.
+    """
 
     actor: TensorDictSequential
     critic: ValueOperator
-    adversary: TensorDictModule | None
-    vertex: VertexAdversaryModule
+    adversary: TensorDictModuleBase | None
+    attack: VertexAdversaryModule
     spec: Bounded
 
 
-def make_agent(cfg: Config, env: EnvBase, device: torch.device) -> Agent:
-    """Builds actor, critic and the adversary the algorithm needs, on ``device``.
+def make_agent(
+    cfg: Config,
+    env: EnvBase,
+    device: torch.device,
+    *,
+    algorithm: Algorithm | None = None,
+    alpha: AlphaSchedule | None = None,
+) -> Agent:
+    """Builds actor, critic, the algorithm's adversary and the test-time attack, on ``device``.
 
-    ``vertex`` (a :class:`VertexAdversaryModule` on the critic at the configured α
-    and search) exists for every algorithm: EAR-DDPG trains with it and all are
-    evaluated against it.
+    Args:
+        cfg: the run's config.
+        env: an env built by :func:`make_env` (one real observation materialises lazy layers).
+        device: where the networks live.
+        algorithm: the run's algorithm object (default: ``make_algorithm(cfg.algo)``).
+        alpha: the training α's owner (default: ``algorithm.alpha_schedule(cfg.alpha)``);
+            pass the one the training env's transform reads.
     """
+    algorithm = algorithm or make_algorithm(cfg.algo)
+    alpha = alpha if alpha is not None else algorithm.alpha_schedule(cfg.alpha)
     spec = env.full_action_spec_unbatched["action"].to(device)
     actor = make_actor(spec, cfg.network).to(device)
     critic = make_critic(cfg.network).to(device)
-    adversary = None
-    if cfg.algo.name == "ar_ddpg":
-        adversary = make_actor(spec, cfg.network, out_key="adversary_action").to(device)
-    # materialise lazy layers with one real observation
     td = env.reset().to(device)
-    with torch.no_grad():
+    with torch.no_grad():  # materialise lazy layers with one real observation
         actor(td)
         critic(td)
-        if adversary is not None:
+    adversary = algorithm.make_adversary(critic=critic, spec=spec, network=cfg.network, alpha=alpha)
+    if adversary is not None:
+        adversary = adversary.to(device)
+        with torch.no_grad():
             adversary(td)
-    search = cfg.algo.search if cfg.algo.name == "ear_ddpg" else "auto"
-    vertex = VertexAdversaryModule(
-        critic, spec, alpha=cfg.alpha, search=search, max_vertices=cfg.algo.max_vertices
-    )
-    return Agent(actor, critic, adversary, vertex, spec)
+    attack = VertexAdversaryModule(critic, spec, alpha=cfg.alpha, search="auto")
+    return Agent(actor, critic, adversary, attack, spec)
 
 
-def make_losses(cfg: Config, agent: Agent) -> tuple[RobustDDPGLoss, ARDDPGAdversaryLoss | None]:
-    """The protagonist/critic loss (all algorithms) and, for AR-DDPG, the adversary loss."""
-    algo = cfg.algo.name
-    adversary = {"ddpg": None, "ar_ddpg": agent.adversary, "ear_ddpg": agent.vertex}[algo]
-    alpha = 0.0 if algo == "ddpg" else cfg.alpha
-    loss = RobustDDPGLoss(agent.actor, agent.critic, adversary=adversary, alpha=alpha, delay_actor=True)
-    loss.make_value_estimator(gamma=cfg.optim.gamma)
-    adversary_loss = None
-    if algo == "ar_ddpg":
-        adversary_loss = ARDDPGAdversaryLoss(agent.actor, agent.critic, agent.adversary, alpha=alpha)
-    return loss, adversary_loss
+def make_losses(
+    cfg: Config, agent: Agent, alpha: AlphaSchedule, algorithm: Algorithm | None = None
+) -> tuple[RobustDDPGLoss, LossModule | None]:
+    """The protagonist/critic loss and, for a learned adversary, its loss (``algorithm.make_losses``)."""
+    algorithm = algorithm or make_algorithm(cfg.algo)
+    return algorithm.make_losses(agent.actor, agent.critic, agent.adversary, alpha, gamma=cfg.optim.gamma)
 
 
-def make_exploration_policy(
-    cfg: Config, agent: Agent, algo: AlgoConfig | None = None
-) -> TensorDictSequential:
-    """The collector policy: actor, optional protagonist noise, then the adversary.
+def make_exploration_policy(cfg: Config, agent: Agent) -> TensorDictSequential:
+    """The collector policy: actor, optional protagonist noise, then the training adversary.
 
     Noise on the mixed action is applied by the env's ``ActionMixTransform``
     (``noise_std``), not here.
     """
-    algo = algo or cfg.algo
     modules: list = [agent.actor]
     exp = cfg.exploration
-    if exp.target == "protagonist" and exp.sigma > 0:
-        if exp.noise == "gaussian":
+    if exp.target == NoiseTarget.protagonist and exp.sigma > 0:
+        if exp.noise == Noise.gaussian:
             modules.append(
                 AdditiveGaussianModule(agent.spec, sigma_init=exp.sigma, sigma_end=exp.sigma, safe=True)
             )
@@ -245,10 +230,8 @@ def make_exploration_policy(
                     agent.spec, eps_init=1.0, eps_end=1.0, theta=exp.ou_theta, sigma=exp.sigma, dt=exp.ou_dt
                 )
             )
-    if algo.name == "ar_ddpg":
+    if agent.adversary is not None:
         modules.append(agent.adversary)
-    elif algo.name == "ear_ddpg":
-        modules.append(agent.vertex)
     return TensorDictSequential(*modules)
 
 
@@ -273,14 +256,17 @@ def make_replay_buffer(cfg: Config) -> TensorDictReplayBuffer:
     )
 
 
-def make_optimisers(cfg: Config, agent: Agent) -> dict[str, torch.optim.Optimizer]:
-    """Adam per network (critic with its weight decay)."""
+def make_optimisers(
+    cfg: Config, agent: Agent, algorithm: Algorithm | None = None
+) -> dict[str, torch.optim.Optimizer]:
+    """Adam per network (critic with its weight decay; the adversary network where one is learned)."""
+    algorithm = algorithm or make_algorithm(cfg.algo)
     opts = {
         "actor": torch.optim.Adam(agent.actor.parameters(), lr=cfg.optim.actor_lr),
         "critic": torch.optim.Adam(
             agent.critic.parameters(), lr=cfg.optim.critic_lr, weight_decay=cfg.optim.critic_weight_decay
         ),
     }
-    if agent.adversary is not None:
+    if algorithm.learned_adversary:
         opts["adversary"] = torch.optim.Adam(agent.adversary.parameters(), lr=cfg.optim.adversary_lr)
     return opts

@@ -20,9 +20,17 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SoftUpdate
 from tqdm.auto import tqdm
 
-from torchrl_robust.config import Config, config_differences, to_config, validate_config
+from torchrl_robust.algorithms import make_algorithm
+from torchrl_robust.config import (
+    Config,
+    Noise,
+    NoiseTarget,
+    config_differences,
+    config_to_dict,
+    to_config,
+    validate_config,
+)
 from torchrl_robust.modules.mixing import mix_actions
-from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 from torchrl_robust.trainers.checkpoint import CheckpointManager, get_rng_state, set_rng_state
 from torchrl_robust.trainers.evaluation import evaluate
 from torchrl_robust.trainers.factories import (
@@ -33,12 +41,10 @@ from torchrl_robust.trainers.factories import (
     make_losses,
     make_optimisers,
     make_replay_buffer,
-    mix_transform,
     observation_norm,
     resolve_device,
 )
 from torchrl_robust.trainers.metrics import MetricsLogger
-from torchrl_robust.trainers.schedule import UpdateSchedule
 
 __all__ = ["RunState", "Trainer", "train", "training_alpha"]
 
@@ -70,12 +76,9 @@ class RunState:
 
 def training_alpha(cfg: Config, frames: int) -> float:
     """The α the env and losses use at ``frames`` (0 for DDPG; the curriculum if enabled)."""
-    if cfg.algo.name == "ddpg":
-        return 0.0
-    if not cfg.algo.alpha_curriculum:
-        return cfg.alpha
-    steps = frames // cfg.algo.curriculum_every
-    return min(cfg.alpha, round(steps * cfg.algo.curriculum_step, 10))
+    schedule = make_algorithm(cfg.algo).alpha_schedule(cfg.alpha)
+    schedule.set_frames(frames)
+    return schedule.value
 
 
 def _seed_everything(seed: int) -> None:
@@ -114,7 +117,12 @@ class _StopFlag:
 
 
 class Trainer:
-    """One run's envs, networks, losses, buffer and counters; :func:`train` drives it."""
+    """One run's envs, networks, losses, buffer and counters; :func:`train` drives it.
+
+    ``self.algorithm`` says what differs between algorithms; ``self.alpha`` is the one
+    owner of the training α, read by the training env's ``ActionMixTransform``, the
+    losses and the training adversary, and stepped once per collected batch.
+    """
 
     def __init__(self, cfg: Config, run_dir: Path) -> None:
         self.cfg, self.run_dir = cfg, run_dir
@@ -122,34 +130,28 @@ class Trainer:
         if cfg.threads > 0:
             torch.set_num_threads(cfg.threads)
         _seed_everything(cfg.seed)
+        self.algorithm = make_algorithm(cfg.algo)
+        self.alpha = self.algorithm.alpha_schedule(cfg.alpha)
         self.env = make_env(
             cfg.env,
-            training_alpha(cfg, 0),
+            self.alpha,
             noise_std=self._mixed_noise(),
-            track_init=cfg.exploration.noise == "ou",
+            track_init=cfg.exploration.noise == Noise.ou,
         )
         self.env.set_seed(cfg.seed)
+        # evaluation sets its own α per episode batch (0 nominal, the attack's under attack)
         self.eval_env = make_env(cfg.env, 0.0, obs_norm=observation_norm(self.env))
         self.eval_env.set_seed(cfg.seed + 1_000_003)
-        self.agent = make_agent(cfg, self.env, self.device)
-        self.loss, self.adversary_loss = make_losses(cfg, self.agent)
+        self.agent = make_agent(cfg, self.env, self.device, algorithm=self.algorithm, alpha=self.alpha)
+        self.loss, self.adversary_loss = make_losses(cfg, self.agent, self.alpha, self.algorithm)
         self.target_updater = SoftUpdate(self.loss, tau=cfg.optim.tau)
-        self.optimisers = make_optimisers(cfg, self.agent)
+        self.optimisers = make_optimisers(cfg, self.agent, self.algorithm)
         self.buffer = make_replay_buffer(cfg)
-        self.schedule = UpdateSchedule(
-            has_adversary=cfg.algo.name == "ar_ddpg",
-            update_ratio=cfg.algo.update_ratio,
-            schedule=cfg.algo.schedule,
-        )
-        # The test-time attack: the worst vertex at the configured α, for every algorithm.
-        self.attack = VertexAdversaryModule(
-            self.agent.critic, self.agent.spec, alpha=cfg.alpha, search="auto"
-        )
+        self.schedule = self.algorithm.update_schedule()
         self.checkpoints = CheckpointManager(run_dir / "checkpoints")
         self.state = RunState(next_eval=cfg.train.eval_every, next_checkpoint=cfg.train.checkpoint_every)
         self.log_acc: dict[str, list[float]] = {}
         self.last_sample: TensorDictBase | None = None
-        self._set_alpha(training_alpha(cfg, 0))  # env and losses agree from the first frame
         # compiled: one graph per (update_actor, update_adversary) pattern the schedule uses;
         # "reduce-overhead" replays it as a CUDA graph on CUDA (plain compile on CPU)
         self._compute_losses = (
@@ -160,7 +162,7 @@ class Trainer:
 
     def _mixed_noise(self) -> float:
         exp = self.cfg.exploration
-        return exp.sigma if exp.target == "mixed" else 0.0
+        return exp.sigma if exp.target == NoiseTarget.mixed else 0.0
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:
@@ -175,7 +177,7 @@ class Trainer:
             "optimisers": {k: o.state_dict() for k, o in self.optimisers.items()},
             "obs_norm": None if norm is None else norm.state_dict(),
             "rng": get_rng_state(),
-            "config": OmegaConf.to_container(OmegaConf.structured(self.cfg), resolve=True),
+            "config": config_to_dict(self.cfg),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -195,19 +197,13 @@ class Trainer:
         set_rng_state(state["rng"])
         # a resumed run starts new episodes: reseed so it does not replay the first ones
         self.env.set_seed(self.cfg.seed + self.state.frames)
-        self._set_alpha(training_alpha(self.cfg, self.state.frames))  # the curriculum's α at this frame
+        self.alpha.set_frames(self.state.frames)  # the curriculum's α at this frame
 
     def save_checkpoint(self) -> Path:
         """Writes an atomic checkpoint with the replay buffer; returns its folder."""
         return self.checkpoints.save(self.state_dict(), self.state.frames, self.buffer)
 
     # ------------------------------------------------------------------ update
-    def _set_alpha(self, alpha: float) -> None:
-        mix_transform(self.env).alpha = alpha
-        self.loss.alpha = alpha
-        if self.adversary_loss is not None:
-            self.adversary_loss.alpha = alpha
-
     def _losses(
         self, sample: TensorDictBase, update_actor: bool, update_adversary: bool
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -254,8 +250,8 @@ class Trainer:
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             td = self.agent.actor(td)
             nominal = self.agent.critic(td.clone())["state_action_value"]
-            adversary = self.attack(td.clone())["adversary_action"]
-            td.set("action", mix_actions(td["action"], adversary, self.cfg.alpha))
+            adversary = self.agent.attack(td.clone())["adversary_action"]
+            td.set("action", mix_actions(td["action"], adversary, self.agent.attack.alpha))
             attacked = self.agent.critic(td)["state_action_value"]
         return (nominal - attacked).mean().item()
 
@@ -274,7 +270,7 @@ class Trainer:
                 self.agent.actor,
                 episodes=cfg.train.eval_episodes,
                 alpha=cfg.alpha,
-                adversary=self.attack,
+                adversary=self.agent.attack,
             )
             metrics["eval/return_vertex_adversary"] = float(np.mean(attacked))
             self.state.last_eval_adversary = metrics["eval/return_vertex_adversary"]
@@ -316,7 +312,7 @@ class Trainer:
                 for k, v in self.update(self.last_sample).items():
                     self.log_acc.setdefault(k, []).append(v.item())
             collector.update_policy_weights_()
-        self._set_alpha(training_alpha(cfg, s.frames))
+        self.alpha.step(batch_frames)  # env, losses and adversary read it
         updated = time.perf_counter()
         s.collect_time += collected - waited_since
         s.update_time += updated - collected
@@ -328,14 +324,14 @@ class Trainer:
 
     def train_metrics(self) -> dict[str, float]:
         """Averages of the update metrics since the last call, returns, α, counters, timing."""
-        cfg, s = self.cfg, self.state
+        s = self.state
         metrics = {f"train/{k}": float(np.mean(v)) for k, v in self.log_acc.items()}
         self.log_acc.clear()
         if s.recent_returns:
             metrics["train/episode_return"] = float(np.mean(s.recent_returns))
         if self.last_sample is not None:
             metrics["train/vertex_q_gap"] = self.vertex_q_gap(self.last_sample)
-        metrics["train/alpha"] = training_alpha(cfg, s.frames)
+        metrics["train/alpha"] = self.alpha.value
         metrics["train/updates"] = s.updates
         metrics.update(self.timing())
         return metrics
@@ -412,10 +408,11 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
         raise FileExistsError(
             f"{run_dir} holds checkpoints and resume=false: pick another hydra.run.dir, or resume=true."
         )
-    current = OmegaConf.to_container(OmegaConf.structured(cfg), resolve=True)
+    current = config_to_dict(cfg)
     saved_path = run_dir / "config.yaml"
     if cfg.resume and checkpoints.latest_path is not None and saved_path.exists():
-        diffs = config_differences(OmegaConf.to_container(OmegaConf.load(saved_path)), current)
+        # through the schema, so that a config saved before a schema change compares by meaning
+        diffs = config_differences(config_to_dict(to_config(OmegaConf.load(saved_path))), current)
         if diffs:
             raise ValueError(
                 f"{run_dir} holds a checkpoint of a run with another config ({'; '.join(diffs)}): "
@@ -447,7 +444,6 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
     try:
         with _StopFlag() as stop:
             status = trainer.run(logger, stop)
-            trainer._set_alpha(training_alpha(cfg, trainer.state.frames))
             if status == "complete":
                 logger.log(trainer.state.frames, trainer.run_evaluation())
             trainer.save_checkpoint()
@@ -460,9 +456,7 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
         "env": cfg.env.name,
         "alpha": cfg.alpha,
         "seed": cfg.seed,
-        "update_ratio": cfg.algo.update_ratio if cfg.algo.name == "ar_ddpg" else None,
-        "schedule": cfg.algo.schedule if cfg.algo.name == "ar_ddpg" else None,
-        "search": trainer.agent.vertex.resolved_search if cfg.algo.name == "ear_ddpg" else None,
+        **trainer.algorithm.run_info(trainer.agent.adversary),
         "frames": s.frames,
         "total_frames": cfg.train.total_frames,
         "updates": {

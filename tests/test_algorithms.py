@@ -1,0 +1,98 @@
+"""Algorithms as objects: each builds its adversary, losses, schedule and label; no name switches."""
+
+import ast
+from pathlib import Path
+
+import pytest
+import torch
+from conftest import make_critic
+from torchrl.data import Bounded
+
+from torchrl_robust import VertexAdversaryModule
+from torchrl_robust.algorithms import ALGORITHMS, RUN_INFO_KEYS, label_of, make_algorithm
+from torchrl_robust.config import ALGO_CONFIGS, compose_config
+from torchrl_robust.objectives import ARDDPGAdversaryLoss, RobustDDPGLoss
+from torchrl_robust.trainers.factories import make_exploration_policy
+from torchrl_robust.trainers.trainer import Trainer
+
+PACKAGE = Path(__file__).resolve().parents[1] / "torchrl_robust"
+TINY = ["env=Pendulum-v1", "logger=none", "network.actor_cells=[8]", "network.critic_cells=[8]"]
+
+
+def test_every_schema_has_an_algorithm_and_a_config_file():
+    assert set(ALGORITHMS) == set(ALGO_CONFIGS)
+    conf = PACKAGE.parent / "conf" / "algo"
+    for name, cls in ALGORITHMS.items():
+        assert cls.config_class is ALGO_CONFIGS[name]
+        assert (conf / f"{name}.yaml").exists()
+
+
+@pytest.mark.parametrize(
+    ("overrides", "adversary", "adversary_loss", "label", "train_alpha"),
+    [
+        (["algo=ddpg"], type(None), type(None), "DDPG", 0.0),
+        (["algo=ar_ddpg_10"], torch.nn.Module, ARDDPGAdversaryLoss, "AR-DDPG (10:1)", 0.2),
+        (["algo=ar_ddpg", "algo.schedule=alternate"], torch.nn.Module, ARDDPGAdversaryLoss,
+         "AR-DDPG (1:1, alternate)", 0.2),
+        (["algo=ear_ddpg"], VertexAdversaryModule, type(None), "EAR-DDPG", 0.2),
+    ],
+)  # fmt: skip
+def test_trainer_builds_what_the_algorithm_says(
+    tmp_path, overrides, adversary, adversary_loss, label, train_alpha
+):
+    cfg = compose_config([*TINY, "alpha=0.2", *overrides])
+    trainer = Trainer(cfg, tmp_path)
+    algo = trainer.algorithm
+    assert algo.label == label == label_of({"algo": cfg.algo.name, **algo.run_info()})
+    assert isinstance(trainer.agent.adversary, adversary)
+    assert isinstance(trainer.adversary_loss, adversary_loss)
+    assert isinstance(trainer.loss, RobustDDPGLoss)
+    assert ("adversary" in trainer.optimisers) == algo.learned_adversary
+    assert trainer.alpha.value == trainer.loss.alpha == train_alpha
+    # the test-time attack exists for every algorithm, at the configured α (DDPG included)
+    assert isinstance(trainer.agent.attack, VertexAdversaryModule) and trainer.agent.attack.alpha == 0.2
+    policy = make_exploration_policy(cfg, trainer.agent)
+    td = policy(trainer.env.reset())
+    assert ("adversary_action" in td.keys()) == (trainer.agent.adversary is not None)
+    assert set(algo.run_info(trainer.agent.adversary)) == set(RUN_INFO_KEYS)
+
+
+def test_ear_run_info_reports_the_search_actually_run():
+    algo = make_algorithm(compose_config([*TINY, "algo=ear_ddpg", "algo.search=auto"]).algo)
+    assert algo.run_info()["search"] == "auto"
+    adv = VertexAdversaryModule(make_critic(3, 2), Bounded(-torch.ones(2), torch.ones(2)), search="auto")
+    assert algo.run_info(adv)["search"] == "exhaustive"
+
+
+def _name_literals(tree: ast.AST) -> list[ast.Constant]:
+    docstrings = {
+        id(node.body[0].value)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
+        and node.body
+        and isinstance(node.body[0], ast.Expr)
+    }
+    schema_names = {  # ``name: str = "ddpg"`` in a schema dataclass
+        id(node.value)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.AnnAssign) and node.value is not None
+    }
+    return [
+        node
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Constant)
+        and node.value in ALGORITHMS
+        and id(node) not in docstrings | schema_names
+    ]
+
+
+def test_no_algorithm_name_switches_outside_the_algorithm_objects():
+    """Algorithm names appear as code only in algorithms/ (and as the schemas' ``name`` defaults)."""
+    offenders = []
+    for path in PACKAGE.rglob("*.py"):
+        rel = path.relative_to(PACKAGE).as_posix()
+        if rel.startswith("algorithms/"):
+            continue
+        for node in _name_literals(ast.parse(path.read_text())):
+            offenders.append(f"{rel}:{node.lineno}: {node.value!r}")
+    assert not offenders, "algorithm-name switches:\n" + "\n".join(offenders)

@@ -1,0 +1,43 @@
+"""Algorithms as objects: DDPG, AR-DDPG and EAR-DDPG, selected by the ``algo`` config group."""
+
+from torchrl_robust.algorithms.ar_ddpg import ARDDPG
+from torchrl_robust.algorithms.base import (
+    ALGORITHMS,
+    RUN_INFO_KEYS,
+    Algorithm,
+    RobustAlgorithm,
+    algorithm_class,
+    make_algorithm,
+    register_algorithm,
+)
+from torchrl_robust.algorithms.ddpg import DDPG
+from torchrl_robust.algorithms.ear_ddpg import EARDDPG
+from torchrl_robust.algorithms.schedule import UpdateSchedule
+
+__all__ = [
+    "ALGORITHMS",
+    "ARDDPG",
+    "DDPG",
+    "EARDDPG",
+    "RUN_INFO_KEYS",
+    "Algorithm",
+    "RobustAlgorithm",
+    "UpdateSchedule",
+    "algorithm_class",
+    "label_of",
+    "make_algorithm",
+    "register_algorithm",
+]
+
+
+def label_of(info) -> str:
+    """The display label of a recorded run (``result.json`` / ``grid.json`` run info with ``algo``).
+
+    Unknown algorithm names are shown as they are.
+
+    Examples:
+        >>> label_of({"algo": "ar_ddpg", "update_ratio": 10, "schedule": "extra"})
+        'AR-DDPG (10:1)'
+    """
+    cls = ALGORITHMS.get(str(info["algo"]))
+    return str(info["algo"]) if cls is None else cls.label_of(info)
