@@ -91,7 +91,7 @@ def test_batched_episodes_are_the_single_env_episodes(trained, cell):
     (row,) = [r for r in out["rows"] if r["kind"] == perturbation.partition(":")[0]]
     _, env, agent = load_run(trained / "ear_ddpg")
     set_mujoco_scales(env, mass_scale=mass, friction_scale=friction)
-    policy, alpha = _policy(agent, Cell(mass, friction, *parse_perturbation(perturbation)), "auto")
+    policy, alpha = _policy(agent, Cell(mass, friction, *parse_perturbation(perturbation)))
     mix_transform(env).alpha = alpha
     returns, lengths = [], []
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):

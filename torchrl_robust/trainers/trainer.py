@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
+from torchrl import timeit
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SoftUpdate
 from tqdm.auto import tqdm
@@ -291,11 +292,27 @@ class Trainer:
     def step(self, data: TensorDictBase, collector, waited_since: float) -> bool:
         """Stores one collected batch and runs the updates it pays for; returns whether it learned.
 
-        ``waited_since`` is when the loop started waiting for ``data``: the time up to
-        now counts as collection, the rest of this call as update time.
+        ``waited_since`` is when the loop started waiting for ``data`` (``time.perf_counter()``):
+        the time up to now counts as collection, the rest of this call as update time. The
+        update phase is timed with TorchRL's ``timeit`` (CUDA-synchronised on a GPU, so
+        asynchronous kernels are not booked as collection), which also makes it show in
+        ``torchrl.timeit.print()``.
         """
+        s = self.state
+        collect_s = time.perf_counter() - waited_since
+        with timeit("torchrl_robust/update", sync=self.device.type == "cuda") as update_timer:
+            learning = self._store_and_learn(data, collector)
+            update_s = update_timer.elapsed()
+        s.collect_time += collect_s
+        s.update_time += update_s
+        s.train_time += collect_s + update_s
+        if learning:
+            s.learn_frames += data.numel()
+            s.learn_time += collect_s + update_s
+        return learning
+
+    def _store_and_learn(self, data: TensorDictBase, collector) -> bool:
         cfg, s = self.cfg, self.state
-        collected = time.perf_counter()
         batch_frames = data.numel()
         s.frames += batch_frames
         self.buffer.extend(data.reshape(-1))
@@ -313,13 +330,6 @@ class Trainer:
                     self.log_acc.setdefault(k, []).append(v.item())
             collector.update_policy_weights_()
         self.alpha.step(batch_frames)  # env, losses and adversary read it
-        updated = time.perf_counter()
-        s.collect_time += collected - waited_since
-        s.update_time += updated - collected
-        s.train_time += updated - waited_since
-        if learning:
-            s.learn_frames += batch_frames
-            s.learn_time += updated - waited_since
         return learning
 
     def train_metrics(self) -> dict[str, float]:
