@@ -40,3 +40,34 @@ def make_actor(n_obs: int, spec: Bounded, out_key="action", cells=(32,)):
 @pytest.fixture
 def generator():
     return torch.Generator().manual_seed(0)
+
+
+def tiny_run(
+    *,
+    env: str = "Hopper-v4",
+    frames: int = 600,
+    random_frames: int = 300,
+    cells: tuple[int, ...] = (16,),
+    batch: int = 32,
+    eval_every: int = 0,
+    eval_episodes: int = 1,
+    **train,
+) -> list[str]:
+    """Hydra overrides for a run of seconds: a short budget, tiny networks, small batches.
+
+    The one definition the CLI, evaluation, report and trainer tests share; ``train`` adds
+    ``train.<key>=<value>`` overrides (e.g. ``checkpoint_every=1000``).
+    """
+    cell_list = "[" + ",".join(map(str, cells)) + "]"
+    return [
+        f"env={env}", f"train.total_frames={frames}", f"train.init_random_frames={random_frames}",
+        f"train.eval_every={eval_every}", f"train.eval_episodes={eval_episodes}",
+        f"network.actor_cells={cell_list}", f"network.critic_cells={cell_list}", f"optim.batch_size={batch}",
+        *(f"train.{key}={value}" for key, value in train.items()),
+    ]  # fmt: skip
+
+
+@pytest.fixture
+def tiny_overrides():
+    """:func:`tiny_run`'s default overrides (call ``tiny_run(...)`` for other sizes)."""
+    return tiny_run()

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import make_critic
+from conftest import make_critic, tiny_run
 from torchrl.data import Bounded
 
 from torchrl_robust import VertexAdversaryModule
@@ -16,7 +16,7 @@ from torchrl_robust.trainers.factories import make_exploration_policy
 from torchrl_robust.trainers.trainer import Trainer
 
 PACKAGE = Path(__file__).resolve().parents[1] / "torchrl_robust"
-TINY = ["env=Pendulum-v1", "logger=none", "network.actor_cells=[8]", "network.critic_cells=[8]"]
+TINY = [*tiny_run(env="Pendulum-v1", cells=(8,)), "logger=none"]
 
 
 def test_every_schema_has_an_algorithm_and_a_config_file():

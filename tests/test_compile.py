@@ -4,11 +4,12 @@ import tempfile
 from pathlib import Path
 
 import torch
+from conftest import tiny_run
 
 from torchrl_robust.config import compose_config
 from torchrl_robust.trainers.trainer import Trainer
 
-SMALL = ["network.actor_cells=[32,32]", "network.critic_cells=[32,32]", "optim.batch_size=16", "logger=none"]
+SMALL = [*tiny_run(cells=(32, 32), batch=16), "logger=none"]
 
 
 def test_compiled_ear_ddpg_update_matches_eager():

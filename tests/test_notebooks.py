@@ -36,6 +36,7 @@ def test_committed_without_outputs(path):
     assert 'os.environ.get("TORCHRL_ROBUST_FAST", "1") == "1"' in source
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not HAS_NBMAKE, reason='needs the notebooks extra: pip install -e ".[notebooks]"')
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_runs_in_fast_mode(path, tmp_path):

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -72,6 +74,7 @@ def test_every_run_py_command_in_the_readme_composes(tmp_path):
         validate_config(to_config({k: v for k, v in cfg.items() if k != "hydra"}))
 
 
+@pytest.mark.slow
 def test_benchmark_commands_run(tmp_path):
     """The README's benchmark scripts, with tiny budgets."""
     assert len(_table_commands("python benchmarks/")) == 2

@@ -4,6 +4,7 @@ import os
 
 import pytest
 import torch
+from conftest import tiny_run
 from torchrl.envs import Compose, DoubleToFloat, GymEnv, ParallelEnv, TransformedEnv
 
 from torchrl_robust import ActionMixTransform, check_alpha, mix_actions
@@ -62,9 +63,8 @@ def test_mixed_action_noise_applies_in_parallel_env_and_can_be_switched_off():
 
 def test_curriculum_alpha_is_consistent_at_start_and_after_resume(tmp_path):
     cfg = compose_config(
-        ["env=Pendulum-v1", "algo=ear_ddpg", "algo.alpha_curriculum=true", "algo.curriculum_every=100",
-         "algo.curriculum_step=0.01", "alpha=0.1", "logger=none", "network.actor_cells=[8]",
-         "network.critic_cells=[8]"]
+        [*tiny_run(env="Pendulum-v1", cells=(8,)), "algo=ear_ddpg", "algo.alpha_curriculum=true",
+         "algo.curriculum_every=100", "algo.curriculum_step=0.01", "alpha=0.1", "logger=none"]
     )  # fmt: skip
     first = Trainer(cfg, tmp_path / "a")
     assert mix_transform(first.env).alpha == first.loss.alpha == 0.0

@@ -10,20 +10,15 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import tiny_run
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = [
-    "env=Hopper-v4",
-    "train.total_frames=2000",
-    "train.init_random_frames=500",
-    "train.eval_every=1000",
-    "train.eval_episodes=2",
-    "train.checkpoint_every=1000",
-    "train.log_every=500",
-    "network.actor_cells=[32,32]",
-    "network.critic_cells=[32,32]",
-    "optim.batch_size=64",
-]
+TINY = tiny_run(
+    frames=2000, random_frames=500, eval_every=1000, eval_episodes=2, cells=(32, 32), batch=64,
+    checkpoint_every=1000, log_every=500,
+)  # fmt: skip
+# every test here trains through run.py in a subprocess (CI runs them; -m "not slow" skips them)
+pytestmark = pytest.mark.slow
 
 
 def _env():

@@ -2,7 +2,7 @@
 
 from torchrl_robust.algorithms import UpdateSchedule
 from torchrl_robust.trainers.checkpoint import CheckpointManager
-from torchrl_robust.trainers.evaluation import evaluate
+from torchrl_robust.trainers.evaluation import attack_drop, critic_calibration, evaluate, run_episodes
 from torchrl_robust.trainers.factories import (
     Agent,
     make_actor,
@@ -27,6 +27,8 @@ __all__ = [
     "MetricsLogger",
     "RunState",
     "UpdateSchedule",
+    "attack_drop",
+    "critic_calibration",
     "evaluate",
     "load_run",
     "make_actor",
@@ -40,6 +42,7 @@ __all__ = [
     "make_replay_buffer",
     "mix_transform",
     "observation_norm",
+    "run_episodes",
     "train",
     "training_alpha",
 ]

@@ -33,7 +33,7 @@ from torchrl_robust.config import (
 )
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.trainers.checkpoint import CheckpointManager, get_rng_state, set_rng_state
-from torchrl_robust.trainers.evaluation import evaluate
+from torchrl_robust.trainers.evaluation import attack_drop, critic_calibration, run_episodes
 from torchrl_robust.trainers.factories import (
     make_agent,
     make_collector,
@@ -69,6 +69,8 @@ class RunState:
     last_eval: float | None = None
     last_eval_std: float | None = None
     last_eval_adversary: float | None = None
+    last_calibration: dict[str, float] | None = None
+    last_attack_drop: dict[str, float] | None = None
     next_eval: int = 0
     next_log: int = 0
     next_checkpoint: int = 0
@@ -257,24 +259,46 @@ class Trainer:
         return (nominal - attacked).mean().item()
 
     # ------------------------------------------------------------------ evaluation
+    def eval_seeds(self) -> list[int]:
+        """The evaluation episodes' env seeds: the same at every evaluation, and for nominal and attacked."""
+        return [self.cfg.seed + 1_000_003 + e for e in range(self.cfg.train.eval_episodes)]
+
     def run_evaluation(self) -> dict[str, float]:
-        """Nominal evaluation, and under the vertex attack at the configured α."""
-        cfg = self.cfg
-        nominal = evaluate(self.eval_env, self.agent.actor, episodes=cfg.train.eval_episodes)
-        metrics = {"eval/return": float(np.mean(nominal)), "eval/return_std": float(np.std(nominal))}
-        self.state.last_eval = metrics["eval/return"]
-        self.state.last_eval_std = metrics["eval/return_std"]
-        self.state.best_eval = max(self.state.best_eval, metrics["eval/return"])
+        """Nominal episodes, the critic's calibration on them, and the paired vertex attack at ``alpha``.
+
+        ``eval/q_bias`` (and ``_ratio``) compares the critic's ``Q(s, π(s))`` on the nominal
+        episodes' states with their realised discounted return in the update's reward units
+        (see :func:`~torchrl_robust.trainers.evaluation.critic_calibration`);
+        ``eval/attack_drop`` is the nominal minus the attacked return over the same seeds.
+        """
+        cfg, s = self.cfg, self.state
+        seeds = self.eval_seeds()
+        nominal = run_episodes(
+            self.eval_env, self.agent.actor, episodes=len(seeds), seeds=seeds, critic=self.agent.critic
+        )
+        returns = [e.ret for e in nominal]
+        metrics = {"eval/return": float(np.mean(returns)), "eval/return_std": float(np.std(returns))}
+        metrics["eval/episode_length"] = float(np.mean([e.length for e in nominal]))
+        calibration = critic_calibration(nominal, gamma=cfg.optim.gamma, reward_scale=cfg.env.reward_scale)
+        metrics.update({f"eval/{k}": float(v) for k, v in calibration.items() if k != "states"})
+        s.last_eval, s.last_eval_std = metrics["eval/return"], metrics["eval/return_std"]
+        s.last_calibration = {k: float(v) for k, v in calibration.items()}
+        s.best_eval = max(s.best_eval, metrics["eval/return"])
         if cfg.train.eval_adversary and cfg.alpha > 0:
-            attacked = evaluate(
+            self.agent.attack.alpha = cfg.alpha
+            attacked = run_episodes(
                 self.eval_env,
                 self.agent.actor,
-                episodes=cfg.train.eval_episodes,
+                episodes=len(seeds),
+                seeds=seeds,
                 alpha=cfg.alpha,
                 adversary=self.agent.attack,
             )
-            metrics["eval/return_vertex_adversary"] = float(np.mean(attacked))
-            self.state.last_eval_adversary = metrics["eval/return_vertex_adversary"]
+            metrics["eval/return_vertex_adversary"] = float(np.mean([e.ret for e in attacked]))
+            drop = attack_drop(nominal, attacked)
+            metrics.update({f"eval/{k}": float(v) for k, v in drop.items() if k != "episodes"})
+            s.last_eval_adversary = metrics["eval/return_vertex_adversary"]
+            s.last_attack_drop = {k: float(v) for k, v in drop.items()}
         return metrics
 
     # ------------------------------------------------------------------ loop
@@ -478,6 +502,16 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
         "final_eval_return_std": s.last_eval_std,
         "eval_episodes": cfg.train.eval_episodes,
         "final_eval_return_vertex_adversary": s.last_eval_adversary,
+        # the critic's calibration and the attack's realised strength at the final evaluation
+        "final_q_bias": None if s.last_calibration is None else s.last_calibration["q_bias"],
+        "final_q_bias_ratio": None if s.last_calibration is None else s.last_calibration["q_bias_ratio"],
+        "final_q_mean": None if s.last_calibration is None else s.last_calibration["q_mean"],
+        "final_mc_return": None if s.last_calibration is None else s.last_calibration["mc_return"],
+        "final_attack_drop": None if s.last_attack_drop is None else s.last_attack_drop["attack_drop"],
+        "final_attack_drop_ci": None
+        if s.last_attack_drop is None
+        else [s.last_attack_drop["attack_drop_ci_low"], s.last_attack_drop["attack_drop_ci_high"]],
+        "attack_search": trainer.agent.attack.resolved_search,
         "best_eval_return": None if s.best_eval == -math.inf else s.best_eval,
         "wall_time_s": time.perf_counter() - started,  # this invocation (a resume restarts it)
         "train_time_s": s.train_time,
