@@ -27,8 +27,6 @@ import shutil
 import sys
 from pathlib import Path
 
-import torch
-
 from torchrl_robust.evaluation.summary import _job_dirs
 from torchrl_robust.trainers.checkpoint import CheckpointManager, run_complete
 
@@ -63,9 +61,9 @@ def _record_job(job: Path, dest: Path, training: bool) -> None:
             raise FileNotFoundError(f"{job} is marked complete but has no checkpoint to record.")
         state, path = loaded
         slim = {k: state[k] for k in SLIM_STATE_KEYS if k in state}
-        (tmp / "checkpoints" / path.name).mkdir(parents=True)
-        torch.save(slim, tmp / "checkpoints" / path.name / "state.pt")
-        (tmp / "checkpoints" / "latest").write_text(path.name)
+        # through the manager: a manifest, so the slim checkpoint is verified when loaded
+        frames = state["run_state"]["frames"]
+        CheckpointManager(tmp / "checkpoints", keep=1).save(slim, frames, name=path.name)
     _replace_dir(tmp, dest)
 
 

@@ -37,6 +37,7 @@ from torchrl_robust.trainers.factories import (
     observation_norm,
     resolve_device,
 )
+from torchrl_robust.trainers.lock import RunLock
 from torchrl_robust.trainers.metrics import MetricsLogger
 from torchrl_robust.trainers.schedule import UpdateSchedule
 
@@ -391,8 +392,14 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
     default) a run directory holding a checkpoint continues from it and ends at
     the same total frame count; one holding a complete ``result.json`` is not
     trained again. SIGINT/SIGTERM write a checkpoint before returning with
-    ``status == "interrupted"``.
+    ``status == "interrupted"``. ``run_dir`` is locked (:class:`RunLock`) while this
+    runs: a second launch on it raises ``RunLockedError`` naming the first.
     """
+    with RunLock(run_dir):
+        return _train(cfg, run_dir)
+
+
+def _train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any]:
     cfg = to_config(cfg)
     validate_config(cfg)
     run_dir = Path(run_dir)
