@@ -116,7 +116,7 @@ def test_record_is_small_additive_and_reevaluates_to_the_same_returns(study, tmp
     run = record / "train" / jobs[0]
     assert not list(run.rglob("buffer")) and (run / "metrics.csv").exists()
     (state_file,) = run.glob("checkpoints/checkpoint-*/state.pt")
-    state = torch.load(state_file, weights_only=False)
+    state = torch.load(state_file, weights_only=True)
     assert set(state) <= set(SLIM_STATE_KEYS) and {"actor", "critic", "run_state"} <= set(state)
     original = next(p for p in (study / "train" / jobs[0] / "checkpoints").glob("checkpoint-*"))
     assert state_file.stat().st_size < (original / "state.pt").stat().st_size  # no optimisers

@@ -13,7 +13,7 @@ from torchrl_robust.trainers.trainer import Trainer, training_alpha
 
 
 def test_saving_twice_at_one_frame_count_never_loses_the_checkpoint(tmp_path, monkeypatch):
-    ckpt = CheckpointManager(tmp_path)
+    ckpt = CheckpointManager(tmp_path, keep=1)
     ckpt.save({"v": 1}, frames=100)
     real_replace = os.replace
 

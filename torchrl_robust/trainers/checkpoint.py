@@ -370,17 +370,24 @@ class CheckpointManager:
         folders = self.folders()
         return folders[0] if folders else None
 
-    def verify(self, path: str | os.PathLike, *, hashes: bool = True) -> str | None:
+    def verify(
+        self, path: str | os.PathLike, *, hashes: bool = True, only: tuple[str, ...] | None = None
+    ) -> str | None:
         """Why the checkpoint in ``path`` cannot be used, or ``None`` when it matches its manifest.
 
         Args:
             path: a checkpoint folder.
             hashes: also compare SHA-256 digests (sizes alone catch truncation and are free).
+            only: check just these files (they must be in the manifest); default: all of them.
         """
         path = Path(path)
         files = _manifest(path)
         if isinstance(files, str):
             return files
+        if only is not None:
+            if missing := [name for name in only if name not in files]:
+                return f"{MANIFEST} does not list {', '.join(missing)}"
+            files = {name: files[name] for name in only}
         for name, expected in files.items():
             file = path / name
             if not file.is_file():
@@ -487,14 +494,17 @@ class CheckpointManager:
         """Loads the newest valid checkpoint (filling ``buffer``); ``None`` when there is none.
 
         Each candidate is checked against its manifest (sizes and SHA-256) before any file is
-        read; a failing one is skipped with a :class:`CheckpointWarning` naming it and why.
+        read (``buffer.pt`` only when ``buffer`` is given); a failing one is skipped with a
+        :class:`CheckpointWarning` naming it and why.
 
         Raises:
             CheckpointError: checkpoints exist but none is valid (each one's reason is listed).
         """
         skipped: list[str] = []
+        # without a buffer to fill, the buffer file is not read, so its damage does not matter here
+        only = None if buffer is not None else (STATE_FILE,)
         for path in self.folders():
-            reason = self.verify(path)
+            reason = self.verify(path, only=only)
             if reason is None:
                 try:
                     state = _torch_load(path / STATE_FILE)
