@@ -282,15 +282,30 @@ def test_not_enough_free_space_is_a_clear_error_and_writes_nothing(tmp_path, mon
     assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint-000000000001", "latest"]
 
 
+class _FullDisk:
+    """A file whose writes fail with ENOSPC after ``room`` bytes, as on a full disk."""
+
+    def __init__(self, f, room):
+        self.f, self.room = f, room
+
+    def write(self, data):
+        if len(data) > self.room:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        self.room -= len(data)
+        return self.f.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self.f, name)
+
+
 def test_a_write_that_hits_a_full_disk_cleans_up_and_keeps_the_previous(tmp_path, monkeypatch):
     manager = CheckpointManager(tmp_path)
     manager.save(_state(1), frames=1)
     real_save = torch.save
 
     def disk_fills_up(obj, f, *args, **kwargs):
-        if isinstance(obj, dict) and "capacity" in obj:  # the buffer file, half written
-            f.write(b"partial")
-            raise OSError(errno.ENOSPC, "No space left on device")
+        if isinstance(obj, dict) and "capacity" in obj:  # the buffer file: the disk fills up half-way
+            return real_save(obj, _FullDisk(f, 2000), *args, **kwargs)
         return real_save(obj, f, *args, **kwargs)
 
     monkeypatch.setattr(torch, "save", disk_fills_up)

@@ -28,6 +28,7 @@ Layout: ``<root>/checkpoint-<frames>[-r<n>]/{state.pt, buffer.pt, manifest.json}
 from __future__ import annotations
 
 import argparse
+import errno
 import hashlib
 import json
 import os
@@ -264,6 +265,15 @@ def _write(path: Path, obj: Any) -> None:
         os.fsync(f.fileno())
 
 
+def _os_error(err: BaseException | None) -> OSError | None:
+    """The disk-full ``OSError`` behind ``err``: ``torch.save`` re-raises ENOSPC as a zip RuntimeError."""
+    while err is not None:
+        if isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT):
+            return err
+        err = err.__cause__ or err.__context__
+    return None
+
+
 def _sha256(path: Path) -> str:
     digest = hashlib.sha256()
     with open(path, "rb") as f:
@@ -457,12 +467,14 @@ class CheckpointManager:
         except BaseException as err:
             shutil.rmtree(tmp, ignore_errors=True)
             pointer_tmp.unlink(missing_ok=True)
-            if isinstance(err, OSError):
-                raise CheckpointError(
-                    f"writing checkpoint {final} failed ({err}); the temporary files were removed and the "
-                    f"previous checkpoints in {self.root} are intact. Free disk space and resume."
-                ) from err
-            raise
+            if not isinstance(err, Exception):  # KeyboardInterrupt, SystemExit: not ours to reword
+                raise
+            cause = _os_error(err)
+            hint = " The disk is full: free some space (or move the run) and resume." if cause else ""
+            raise CheckpointError(
+                f"writing checkpoint {final} failed ({cause or err}); the temporary files were removed "
+                f"and the previous checkpoints in {self.root} are intact.{hint}"
+            ) from err
         self._prune(keep_name=name)  # only once `latest` points at the new, complete folder
         return final
 
