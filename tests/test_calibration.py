@@ -54,7 +54,8 @@ def test_attack_drop_is_paired_and_has_an_interval():
 
 @pytest.fixture(scope="module")
 def trainer(tmp_path_factory):
-    overrides = ["logger=none", "algo=ddpg", "alpha=0.2", "train.eval_episodes=3", "env.max_episode_steps=100",
+    overrides = ["logger=none", "algo=ddpg", "alpha=0.2", "train.eval_episodes=3",
+                 "env.max_episode_steps=100",
                  "optim.gamma=0.9"]  # fmt: skip
     cfg = compose_config([*tiny_run(env="Pendulum-v1", cells=(8,)), *overrides])
     return Trainer(cfg, tmp_path_factory.mktemp("run"))
