@@ -260,24 +260,80 @@ def test_soft_update_updates_every_target():
         assert not (getattr(loss, n) == before[n]).all(), n
 
 
-def test_set_keys():
-    torch.manual_seed(0)
-    actor = make_actor(N_OBS, SPEC, out_key="act")
-    critic = make_critic(N_OBS, N_ACT, keys=("observation", "act"))
-    critic.out_keys = ["q"]
-    critic = type(critic)(critic.module, in_keys=["observation", "act"], out_keys=["q"])
-    adv = VertexAdversaryModule(
-        critic, SPEC, 0.1, action_key="act", adversary_action_key="adv", value_key="q"
+RENAMED = {
+    "action": "act",
+    "adversary_action": "adv",
+    "executed_action": ("next", "ran"),
+    "state_action_value": "q",
+    "priority": "prio",
+    "reward": "rew",
+    "done": "fin",
+    "terminated": "term",
+}
+
+
+def renamed_batch(data):
+    """``data`` with every key the loss reads moved to its ``RENAMED`` name."""
+    data = data.clone()
+    for old, new in [
+        ("action", "act"),
+        ("adversary_action", "adv"),
+        (("next", "executed_action"), ("next", "ran")),
+        (("next", "reward"), ("next", "rew")),
+        (("next", "done"), ("next", "fin")),
+        (("next", "terminated"), ("next", "term")),
+    ]:
+        data.rename_key_(old, new)
+    return data
+
+
+def keyed_losses(kind):
+    """The same networks behind a default-keys loss and a loss on ``RENAMED`` keys."""
+    actor, critic, adversary = nets()
+    actor_r = type(actor)(actor.module, spec=SPEC, in_keys=["observation"], out_keys=["act"])
+    critic_r = type(critic)(critic.module, in_keys=["observation", "act"], out_keys=["q"])
+    if kind == "ear":
+        adv = VertexAdversaryModule(critic, SPEC, 0.3)
+        adv_r = VertexAdversaryModule(
+            critic_r, SPEC, 0.3, action_key="act", adversary_action_key="adv", value_key="q"
+        )
+    else:
+        adv = adversary
+        adv_r = type(adversary)(adversary.module, spec=SPEC, in_keys=["observation"], out_keys=["adv"])
+    default = RobustDDPGLoss(actor, critic, adversary=adv, alpha=0.3, delay_actor=True)
+    renamed = RobustDDPGLoss(actor_r, critic_r, adversary=adv_r, alpha=0.3, delay_actor=True)
+    renamed.set_keys(**RENAMED)
+    for loss in (default, renamed):
+        loss.make_value_estimator(gamma=0.9)
+    return default, renamed
+
+
+@pytest.mark.parametrize("kind", ["ear", "ar"])
+def test_set_keys_matches_the_default_keys_loss(kind):
+    """Renaming every key (and the data with it) changes no output, no priority, no gradient."""
+    default, renamed = keyed_losses(kind)
+    data = batch()
+    data["next", "executed_action"] = SPEC.rand((B,))  # noisy execution: differs from the mix
+    data_r = renamed_batch(data)
+    assert {"act", "adv", ("next", "ran"), ("next", "rew"), ("next", "fin"), ("next", "term")} <= set(
+        renamed.in_keys
     )
-    loss = RobustDDPGLoss(actor, critic, adversary=adv, alpha=0.1)
-    loss.set_keys(
-        action="act", adversary_action="adv", executed_action=("next", "ran"), state_action_value="q"
-    )
-    data = batch().rename_key_("action", "act").rename_key_("adversary_action", "adv")
-    data.rename_key_(("next", "executed_action"), ("next", "ran"))
-    out = loss(data)
-    assert torch.isfinite(out["loss_value"]) and torch.isfinite(out["loss_actor"])
-    assert "act" in loss.in_keys
+    out = default(data)
+    out.sum(reduce=True).backward()
+    grads = [None if p.grad is None else p.grad.clone() for p in default.parameters()]
+    default.zero_grad(set_to_none=True)
+    out_r = renamed(data_r)
+    out_r.sum(reduce=True).backward()
+    assert set(out_r.keys()) == set(out.keys())
+    for key in out.keys():
+        torch.testing.assert_close(out_r[key], out[key], rtol=1e-6, atol=1e-6, msg=key)
+    torch.testing.assert_close(data_r["prio"], data["td_error"])
+    assert "td_error" not in data_r.keys()
+    assert any(g is not None for g in grads)
+    for g_r, g in zip([p.grad for p in renamed.parameters()], grads, strict=True):
+        assert (g_r is None) == (g is None)
+        if g is not None:
+            torch.testing.assert_close(g_r, g, rtol=1e-6, atol=1e-6)
 
 
 def test_alpha_setter_propagates_to_vertex_adversary():

@@ -136,12 +136,15 @@ class ARDDPGAdversaryLoss(LossModule):
         """Returns ``mean Q(s, mix(π(s), ā(s)))`` (to minimise) and metadata."""
         keys = self.tensor_keys
         td = tensordict.select(*self.in_keys, strict=False).detach()
-        with torch.no_grad(), self._cached_detached_actor_params.to_module(self.actor_network):
+        with (
+            torch.no_grad(),
+            self._cached_detached_actor_params.to_module(self.actor_network, preserve_module_state=False),
+        ):
             action = self.actor_network(td.clone(False)).get(keys.action)
-        with self.adversary_network_params.to_module(self.adversary_network):
+        with self.adversary_network_params.to_module(self.adversary_network, preserve_module_state=False):
             adversary = self.adversary_network(td.clone(False)).get(keys.adversary_action)
         td.set(keys.action, mix_actions(action, adversary, self._alpha))
-        with self._cached_detached_value_params.to_module(self.value_network):
+        with self._cached_detached_value_params.to_module(self.value_network, preserve_module_state=False):
             q = self.value_network(td).get(keys.state_action_value).squeeze(-1)
         loss = self._reduce_loss(q)
         return loss, {"adversary_value": q.detach().mean()}

@@ -41,6 +41,10 @@ class RobustDDPGLoss(DDPGLoss):
 
     Args:
         actor_network: the protagonist policy, writing ``tensor_keys.action``.
+            If the actor does not write ``"action"`` and exactly one of its
+            ``out_keys`` is read by the critic, that key becomes
+            ``tensor_keys.action`` (so an actor writing ``"act"`` works as it does
+            with ``DDPGLoss``); otherwise call ``set_keys(action=...)``.
         value_network: the critic, reading observations and ``tensor_keys.action``.
 
     Keyword Args:
@@ -51,8 +55,21 @@ class RobustDDPGLoss(DDPGLoss):
             copy for the TD target: train it with :class:`ARDDPGAdversaryLoss`).
         alpha: the mixing coefficient in ``[0, 1]``; settable later (α curriculum).
         delay_adversary: keep a target copy of the adversary network (default ``True``).
-        loss_function, delay_actor, delay_value, separate_losses, reduction:
-            as in :class:`~torchrl.objectives.DDPGLoss`.
+        loss_function, delay_actor, delay_value, gamma, separate_losses, reduction,
+            use_prioritized_weights: every argument of
+            :class:`~torchrl.objectives.DDPGLoss`, forwarded to it unchanged (so
+            ``gamma=`` raises TorchRL's deprecation ``TypeError`` and
+            ``use_prioritized_weights=False`` ignores ``priority_weight``).
+
+    The output holds :class:`~torchrl.objectives.DDPGLoss`'s keys, shapes and
+    gradients: ``loss_actor``, ``loss_value`` and ``pred_value`` carry gradients,
+    ``td_error``, ``target_value``, ``pred_value_max`` and ``target_value_max`` do
+    not. Summing every entry (``loss_td.sum(reduce=True)``, as some TorchRL scripts
+    do) therefore gives the same parameter gradients as ``DDPGLoss`` at ``alpha=0``.
+
+    ``loss.to(...)``, ``loss.double()`` and the like also move the vertex adversary's
+    bounds (it is not a registered submodule: it holds the critic, whose parameters
+    already live in ``value_network_params``).
 
     Examples:
         >>> import torch
@@ -100,7 +117,9 @@ class RobustDDPGLoss(DDPGLoss):
 
     tensor_keys: _AcceptedKeys
     default_keys = _AcceptedKeys
-    out_keys = [*DDPGLoss.out_keys, "adversary_value"]
+    # DDPGLoss's outputs exactly, so α = 0 is DDPGLoss inside TorchRL's scripts too
+    # (keyword calls return them in this order).
+    out_keys = list(DDPGLoss.out_keys)
 
     adversary_network: TensorDictModule
     adversary_network_params: TensorDictParams
@@ -117,8 +136,10 @@ class RobustDDPGLoss(DDPGLoss):
         delay_actor: bool = False,
         delay_value: bool = True,
         delay_adversary: bool = True,
+        gamma: float | None = None,
         separate_losses: bool = False,
         reduction: str | None = None,
+        use_prioritized_weights: str | bool = "auto",
     ) -> None:
         super().__init__(
             actor_network,
@@ -126,8 +147,10 @@ class RobustDDPGLoss(DDPGLoss):
             loss_function=loss_function,
             delay_actor=delay_actor,
             delay_value=delay_value,
+            gamma=gamma,
             separate_losses=separate_losses,
             reduction=reduction,
+            use_prioritized_weights=use_prioritized_weights,
         )
         self.delay_adversary = delay_adversary
         # Kept out of the registered submodules (as DDPGLoss does with value_network):
@@ -148,6 +171,10 @@ class RobustDDPGLoss(DDPGLoss):
                 f"RobustDDPGLoss(alpha={alpha}) got no adversary: pass adversary= (a "
                 "VertexAdversaryModule or an adversary actor), or alpha=0 for plain DDPG."
             )
+        self._infer_action_key(actor_network, value_network)
+        # Built now rather than on first access (as DDPGLoss does): under torch.compile
+        # the lazy build fails a guard on the second call and costs a recompile.
+        self._set_in_keys()
         self.alpha = alpha
 
     # ------------------------------------------------------------------ config
@@ -167,12 +194,79 @@ class RobustDDPGLoss(DDPGLoss):
         """Whether the adversary is a learned network (AR-DDPG)."""
         return "adversary_network_params" in self._modules
 
+    def _infer_action_key(
+        self, actor_network: TensorDictModuleBase, value_network: TensorDictModuleBase
+    ) -> None:
+        """Sets ``tensor_keys.action`` to the actor's output the critic reads, if unambiguous.
+
+        ``DDPGLoss`` has no action key: whatever the actor writes, the critic reads. This
+        loss must know the key to mix the adversary in, so an actor writing e.g.
+        ``"act"`` is followed when it is the only actor output among the critic's inputs
+        (an actor output only kept for logging, such as ``"loc"``, is not a candidate).
+        """
+        actor_out = [unravel_key(k) for k in actor_network.out_keys]
+        if unravel_key(self.tensor_keys.action) in actor_out:
+            return
+        critic_in = {unravel_key(k) for k in value_network.in_keys}
+        candidates = [k for k in actor_out if k in critic_in]
+        if len(candidates) == 1:
+            self.set_keys(action=candidates[0])
+        # Otherwise left as is: set_keys(action=...) may still follow, and the first
+        # forward call names it if the actor does not write tensor_keys.action.
+
+    def _actor_action(self, td: TensorDictBase) -> torch.Tensor:
+        """The protagonist's action the actor just wrote into ``td``, or a clear error."""
+        action = td.get(self.tensor_keys.action, None)
+        if action is None:
+            raise KeyError(
+                f"the actor did not write tensor_keys.action={self.tensor_keys.action!r} (its "
+                f"out_keys are {self.actor_network.out_keys}, the critic reads "
+                f"{self.value_network.in_keys}): call loss.set_keys(action=<the actor output "
+                "the critic reads>)."
+            )
+        return action
+
     def _set_in_keys(self):
         super()._set_in_keys()
-        keys = set(self._in_keys) | {unravel_key(self.tensor_keys.action)}
+        keys = self.tensor_keys
+        # The adversary's and the executed action are read from the batch (optional:
+        # executed_action falls back to mixing the stored actions), so a keyword call
+        # (dispatch) must pass them through and td.select(*loss.in_keys) keep them.
+        extra = {
+            unravel_key(keys.action),
+            unravel_key(keys.adversary_action),
+            unravel_key(keys.executed_action),
+        }
         if self.has_adversary_network:
-            keys |= set(self.adversary_network.in_keys)
-        self._in_keys = sorted(keys, key=str)
+            for key in self.adversary_network.in_keys:
+                extra |= {unravel_key(key), unravel_key(("next", key))}
+        self._in_keys = sorted(set(self._in_keys) | extra, key=str)
+
+    def _apply(self, fn, *args, **kwargs):
+        # The vertex module lives outside the registered submodules (its critic's
+        # tensors are value_network_params'), so nn.Module._apply never reaches its
+        # own buffers (the box bounds): move those alone, not its critic.
+        module = super()._apply(fn, *args, **kwargs)
+        if self.vertex_adversary is not None:
+            self.vertex_adversary._apply(fn, recurse=False)
+        return module
+
+    @property
+    def _adversary_in_keys(self) -> list[NestedKey]:
+        return list(self.adversary_network.in_keys) if self.has_adversary_network else []
+
+    @property
+    def _param_names(self) -> tuple[str, ...]:
+        # what DDPGLoss clears for torch.compile, plus the adversary's
+        names = (
+            "value_network_params",
+            "target_value_network_params",
+            "target_actor_network_params",
+            "actor_network_params",
+        )
+        if self.has_adversary_network:
+            names += ("adversary_network_params", "target_adversary_network_params")
+        return names
 
     def make_value_estimator(self, value_type: ValueEstimators = None, **hyperparams):
         """Builds the value estimator; the next-state value is supplied by :meth:`loss_value`."""
@@ -207,20 +301,19 @@ class RobustDDPGLoss(DDPGLoss):
         Never carries gradients. ``target=True`` uses the target adversary network,
         or runs the vertex search on the target critic.
         """
-        key = self.tensor_keys.adversary_action
         with torch.no_grad():
             if self.vertex_adversary is not None:
                 params = self.target_value_network_params if target else self._cached_detached_value_params
                 with params.to_module(self.value_network, preserve_module_state=False):
-                    return self.vertex_adversary(tensordict.clone(False)).get(key)
+                    return self.vertex_adversary.worst_vertex(tensordict)[0]
             if self.has_adversary_network:
                 params = (
                     self.target_adversary_network_params if target else self._cached_detached_adversary_params
                 )
                 with params.to_module(self.adversary_network, preserve_module_state=False):
                     td = tensordict.select(*self.adversary_network.in_keys, strict=False)
-                    return self.adversary_network(td).get(key)
-        return tensordict.get(self.tensor_keys.action).detach()
+                    return self.adversary_network(td).get(self.tensor_keys.adversary_action)
+        return self._actor_action(tensordict).detach()
 
     def executed_action(self, tensordict: TensorDictBase) -> torch.Tensor:
         """The action the critic is trained on: what the env executed.
@@ -233,7 +326,14 @@ class RobustDDPGLoss(DDPGLoss):
         executed = tensordict.get(keys.executed_action, None)
         if executed is not None:
             return executed
-        action = tensordict.get(keys.action)
+        action = tensordict.get(keys.action, None)
+        if action is None:
+            raise KeyError(
+                f"the batch has neither {keys.executed_action!r} nor tensor_keys.action="
+                f"{keys.action!r}, so the critic has no action to train on: call "
+                "loss.set_keys(action=<the actor output the critic reads>) (and "
+                "executed_action=... if the executed action is stored elsewhere)."
+            )
         adversary = tensordict.get(keys.adversary_action, None)
         if adversary is not None:
             return mix_actions(action, adversary, self._alpha)
@@ -258,14 +358,15 @@ class RobustDDPGLoss(DDPGLoss):
         td = tensordict.select(*self.actor_in_keys, *self.value_exclusive_keys, strict=False).detach()
         with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
             td = self.actor_network(td)
-        if self._alpha > 0:
-            adversary = self.adversary_action(td)
-        else:
-            adversary = td.get(self.tensor_keys.action).detach()
+        action = self._actor_action(td)
+        adversary = self.adversary_action(td) if self._alpha > 0 else action.detach()
         with self._cached_detached_value_params.to_module(self.value_network, preserve_module_state=False):
             q = self._mixed_q(td, adversary)
         loss_actor = self._reduce_loss(-q, tensordict=tensordict, weights=weights)
-        return loss_actor, {"adversary_value": q.detach().mean()}
+        self._clear_weakrefs(tensordict, loss_actor, *self._param_names)
+        # DDPGLoss's actor loss has no metadata (with mean reduction, -loss_actor is
+        # the mean Q under the adversary).
+        return loss_actor, {}
 
     def loss_value(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         """Returns the TD loss of the critic on the executed action, and metadata."""
@@ -279,7 +380,7 @@ class RobustDDPGLoss(DDPGLoss):
         data, tensordict = tensordict, tensordict.clone(False)
         with torch.no_grad():
             next_td = step_mdp(tensordict, keep_other=False).select(
-                *self.actor_in_keys, *self.value_network.in_keys, strict=False
+                *self.actor_in_keys, *self.value_network.in_keys, *self._adversary_in_keys, strict=False
             )
             with self.target_actor_network_params.to_module(self.actor_network, preserve_module_state=False):
                 next_td = self.actor_network(next_td)
@@ -291,23 +392,28 @@ class RobustDDPGLoss(DDPGLoss):
                     if self._alpha > 0:
                         next_adversary = self.adversary_action(next_td, target=True)
                     else:
-                        next_adversary = next_td.get(keys.action)
+                        next_adversary = self._actor_action(next_td)
                     next_value = self._mixed_q(next_td, next_adversary)
         tensordict.set(("next", keys.state_action_value), next_value.unsqueeze(-1))
         target_value = self.value_estimator.value_estimate(tensordict).squeeze(-1)
 
         loss_value = distance_loss(pred_val, target_value, loss_function=self.loss_function)
         td_error = (pred_val - target_value).pow(2).detach()
+        if data.device is not None:
+            td_error = td_error.to(data.device)
         data.set(keys.priority, td_error, inplace=True)
         with torch.no_grad():
+            # pred_value keeps its graph, as in DDPGLoss: scripts that sum every output
+            # (loss_td.sum(reduce=True)) then get DDPGLoss's critic gradients at α = 0.
             metadata = {
                 "td_error": td_error,
-                "pred_value": pred_val.detach(),
+                "pred_value": pred_val,
                 "target_value": target_value,
                 "target_value_max": target_value.max(),
-                "pred_value_max": pred_val.detach().max(),
+                "pred_value_max": pred_val.max(),
             }
         loss_value = self._reduce_loss(loss_value, tensordict=tensordict, weights=weights)
+        self._clear_weakrefs(data, *self._param_names)
         return loss_value, metadata
 
     @dispatch
@@ -316,4 +422,6 @@ class RobustDDPGLoss(DDPGLoss):
         loss_value, metadata = self.loss_value(tensordict)
         loss_actor, metadata_actor = self.loss_actor(tensordict)
         metadata.update(metadata_actor)
-        return TensorDict({"loss_actor": loss_actor, "loss_value": loss_value, **metadata}, batch_size=[])
+        td_out = TensorDict({"loss_actor": loss_actor, "loss_value": loss_value, **metadata}, batch_size=[])
+        self._clear_weakrefs(tensordict, td_out, *self._param_names)
+        return td_out
