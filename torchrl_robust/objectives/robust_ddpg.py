@@ -94,7 +94,13 @@ class RobustDDPGLoss(DDPGLoss):
         >>> out = loss(data)
         >>> sorted(k for k in out.keys() if k.startswith("loss_"))
         ['loss_actor', 'loss_value']
-        >>> out["loss_actor"].backward()
+        >>> out["pred_value"].requires_grad  # DDPGLoss's outputs, gradients included
+        True
+        >>> out.sum(reduce=True).backward()  # a TorchRL-script style update
+        >>> {"adversary_action", ("next", "executed_action")} <= set(loss.in_keys)
+        True
+        >>> loss.double().vertex_adversary.low.dtype  # dtype and device moves reach the bounds
+        torch.float64
     """
 
     @dataclass
@@ -152,6 +158,11 @@ class RobustDDPGLoss(DDPGLoss):
             reduction=reduction,
             use_prioritized_weights=use_prioritized_weights,
         )
+        self._infer_action_key(actor_network, value_network)
+        # Built now rather than on first access (as DDPGLoss does): under torch.compile
+        # the lazy build fails a guard on the second call and costs a recompile. An
+        # adversary network registered below refreshes them (convert_to_functional).
+        self._set_in_keys()
         self.delay_adversary = delay_adversary
         # Kept out of the registered submodules (as DDPGLoss does with value_network):
         # the vertex module holds the critic, whose parameters live in value_network_params.
@@ -171,10 +182,6 @@ class RobustDDPGLoss(DDPGLoss):
                 f"RobustDDPGLoss(alpha={alpha}) got no adversary: pass adversary= (a "
                 "VertexAdversaryModule or an adversary actor), or alpha=0 for plain DDPG."
             )
-        self._infer_action_key(actor_network, value_network)
-        # Built now rather than on first access (as DDPGLoss does): under torch.compile
-        # the lazy build fails a guard on the second call and costs a recompile.
-        self._set_in_keys()
         self.alpha = alpha
 
     # ------------------------------------------------------------------ config
@@ -241,6 +248,12 @@ class RobustDDPGLoss(DDPGLoss):
             for key in self.adversary_network.in_keys:
                 extra |= {unravel_key(key), unravel_key(("next", key))}
         self._in_keys = sorted(set(self._in_keys) | extra, key=str)
+
+    def convert_to_functional(self, module: TensorDictModuleBase, module_name: str, *args, **kwargs) -> None:
+        """As :meth:`LossModule.convert_to_functional`; a network registered later joins ``in_keys``."""
+        super().convert_to_functional(module, module_name, *args, **kwargs)
+        if self._in_keys is not None:
+            self._set_in_keys()
 
     def _apply(self, fn, *args, **kwargs):
         # The vertex module lives outside the registered submodules (its critic's
