@@ -447,7 +447,7 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
         # Detached copies of whatever parameters are loaded now (live or target):
         # the backward pass reaches the action only, never the critic's weights.
         params = TensorDict.from_module(self.critic).detach()
-        with params.to_module(self.critic), torch.enable_grad():
+        with params.to_module(self.critic, preserve_module_state=False), torch.enable_grad():
             probe = action.clone().requires_grad_(True)
             q = self._critic_value(obs, probe)
             (grad,) = torch.autograd.grad(q.sum(), probe)

@@ -215,7 +215,7 @@ class Trainer:
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             loss_value, meta = self.loss.loss_value(sample)
             total = loss_value
-            out = {"loss_value": loss_value.detach(), "q_pred": meta["pred_value"].mean()}
+            out = {"loss_value": loss_value.detach(), "q_pred": meta["pred_value"].detach().mean()}
             if update_actor:
                 loss_actor, _ = self.loss.loss_actor(sample)
                 total = total + loss_actor
