@@ -606,10 +606,20 @@ def run_dir_name(checkpoint: str | None, env: str, algo: str, overrides: str) ->
         >>> run_dir_name("outputs/runs/Hopper-v4/ddpg/seed-1", "Hopper-v4", "ear_ddpg", "").split("/")[:2]
         ['outputs', 'eval']
     """
+    if (
+        not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.:/-]*", str(env))
+        or ".." in str(env)
+        or str(env).startswith("/")
+    ):
+        # the run folder is built from it before any validation: never let it leave outputs/
+        raise ValueError(
+            f"env.name={env!r} is not a gymnasium id (like 'Hopper-v4'): refusing to make a run folder "
+            "from it."
+        )
     if checkpoint:
         digest = hashlib.sha1(str(Path(checkpoint).resolve()).encode()).hexdigest()[:8]
         return f"outputs/eval/{short_dirname(Path(checkpoint).name, 48)}-{digest}/{short_dirname(overrides)}"
-    return f"outputs/runs/{env}/{algo}/{short_dirname(overrides)}"
+    return f"outputs/runs/{short_dirname(str(env))}/{algo}/{short_dirname(overrides)}"
 
 
 # Keys that may change between a run and its resume: they do not change what is trained.

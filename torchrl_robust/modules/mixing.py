@@ -67,4 +67,11 @@ def mix_actions(
     """
     if isinstance(alpha, Real):
         check_alpha(alpha)
+    elif isinstance(alpha, torch.Tensor) and not torch.compiler.is_compiling():
+        # a tensor α (e.g. one per batch entry) is checked too: a value outside [0, 1] leaves the box
+        if not bool(((alpha >= 0) & (alpha <= 1)).all()):
+            raise ValueError(
+                f"alpha={alpha!r} has values outside [0, 1]: the mix (1-alpha)·action + alpha·adversary "
+                "would leave the action box; pass values between 0 and 1."
+            )
     return (1 - alpha) * action + alpha * adversary_action

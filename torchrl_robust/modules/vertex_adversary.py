@@ -295,6 +295,8 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
         batch_shape = action.shape[:-1]
         flat_action = action.detach().reshape(-1, self.action_dim)
         obs = tensordict.select(*self.observation_keys).detach()
+        if not torch.compiler.is_compiling():  # data-dependent checks would break a compiled graph
+            self._check_inputs(obs, flat_action)
         obs = obs.reshape(-1) if obs.batch_dims else obs.unsqueeze(0)
         if obs.batch_size[0] != flat_action.shape[0]:
             obs = obs.expand(flat_action.shape[0])
@@ -303,6 +305,25 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
         else:
             adversary, value = self._sign(obs, flat_action)
         return adversary.reshape(*batch_shape, self.action_dim), value.reshape(*batch_shape, 1)
+
+    def _check_inputs(self, obs: TensorDictBase, action: torch.Tensor) -> None:
+        """A NaN state or an action outside the box has no worst vertex: say so instead of picking one."""
+        bad_obs = [
+            k for k, v in obs.items(True, True) if v.is_floating_point() and not torch.isfinite(v).all()
+        ]
+        if bad_obs or not torch.isfinite(action).all():
+            raise ValueError(
+                f"VertexAdversaryModule got non-finite input ({bad_obs or [self.action_key]}): the "
+                "critic's argmin is meaningless there; look for NaN/inf observations or actions upstream."
+            )
+        slack = 1e-5 * (self.high - self.low).clamp_min(1.0)
+        if ((action < self.low - slack) | (action > self.high + slack)).any():
+            worst = float(torch.maximum(self.low - action, action - self.high).max())
+            raise ValueError(
+                f"VertexAdversaryModule got a protagonist action outside the action box (by up to "
+                f"{worst:.3g}; box low={self.low.tolist()}, high={self.high.tolist()}): mixing it with a "
+                "vertex leaves the box. Clip the action (TanhModule, or AdditiveGaussianModule(safe=True))."
+            )
 
     def _critic_value(self, obs: TensorDictBase, action: torch.Tensor) -> torch.Tensor:
         td = obs.clone(False)
@@ -446,11 +467,22 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
     def _sign(self, obs: TensorDictBase, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         # Detached copies of whatever parameters are loaded now (live or target):
         # the backward pass reaches the action only, never the critic's weights.
+        if any(isinstance(p, nn.parameter.UninitializedParameter) for p in self.critic.parameters()):
+            raise ValueError(
+                "search='sign' on a critic with uninitialised (lazy) layers: run the critic once on a "
+                "batch (critic(td)) before the search, so that its input sizes are known."
+            )
         params = TensorDict.from_module(self.critic).detach()
         with params.to_module(self.critic, preserve_module_state=False), torch.enable_grad():
             probe = action.clone().requires_grad_(True)
             q = self._critic_value(obs, probe)
-            (grad,) = torch.autograd.grad(q.sum(), probe)
+            (grad,) = torch.autograd.grad(q.sum(), probe, allow_unused=True)
+        if grad is None:
+            raise ValueError(
+                f"search='sign': the critic's output does not depend on {self.action_key!r} (no gradient "
+                "reaches it), so there is no worst vertex to find; check the critic's in_keys and that "
+                "its forward uses the action."
+            )
         low, high = self.low.to(action), self.high.to(action)
         adversary = torch.where(grad > 0, low, high)
         with torch.no_grad():

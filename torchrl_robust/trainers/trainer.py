@@ -72,6 +72,9 @@ class RunState:
     last_eval_adversary: float | None = None
     last_calibration: dict[str, float] | None = None
     last_attack_drop: dict[str, float] | None = None
+    # the final evaluation's metrics, once logged and checkpointed: a rerun after a kill between
+    # the final checkpoint and result.json writes result.json without evaluating (or saving) again
+    final_metrics: dict[str, float] | None = None
     next_eval: int = 0
     next_log: int = 0
     next_checkpoint: int = 0
@@ -234,6 +237,16 @@ class Trainer:
         for opt in self.optimisers.values():
             opt.zero_grad(set_to_none=True)
         total, out = self._compute_losses(sample, update_actor, update_adversary)
+        if not torch.isfinite(total):
+            # before any optimiser step: one Adam step on a NaN gradient makes every weight NaN
+            parts = {k: float(v) for k, v in out.items()}
+            latest = self.checkpoints.latest_path
+            raise FloatingPointError(
+                f"non-finite loss at update {self.state.updates} (frame {self.state.frames}): {parts}. "
+                "The run stops before the optimiser step; its last good checkpoint "
+                f"({latest if latest is not None else 'none yet'}) is kept. Look for NaN/inf rewards "
+                "or observations in the env (a reward of NaN gives loss_value=nan)."
+            )
         total.backward()
         self.optimisers["critic"].step()
         self.state.critic_updates += 1
@@ -379,6 +392,8 @@ class Trainer:
     def run(self, logger: MetricsLogger, stop: _StopFlag) -> str:
         """Collects and learns until ``train.total_frames``; returns the status."""
         cfg, s = self.cfg, self.state
+        if s.frames >= cfg.train.total_frames:
+            return "complete"  # resumed from the final checkpoint: nothing left to collect
         collector = self.make_collector()
         pbar = tqdm(total=cfg.train.total_frames, initial=s.frames, unit="frames", disable=None)
         postfix: dict[str, float] = {}
@@ -485,9 +500,12 @@ def _train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, An
     try:
         with _StopFlag() as stop:
             status = trainer.run(logger, stop)
-            if status == "complete":
-                logger.log(trainer.state.frames, trainer.run_evaluation())
-            trainer.save_checkpoint()
+            if status != "complete":
+                trainer.save_checkpoint()
+            elif trainer.state.final_metrics is None:
+                trainer.state.final_metrics = trainer.run_evaluation()
+                logger.log(trainer.state.frames, trainer.state.final_metrics)
+                trainer.save_checkpoint()
     finally:
         logger.close()
     s = trainer.state
