@@ -29,4 +29,4 @@ hydra:
   callbacks:
     # summary.csv / summary.json / plots at the sweep root when a multirun ends (failed jobs listed)
     summary:
-      _target_: torchrl_robust.evaluation.summary.SummaryCallback
+      _target_: torchrl_robust.evaluation.summarize.SummaryCallback

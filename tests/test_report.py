@@ -1,6 +1,8 @@
 """The study report end to end: a real training multirun, two evaluation multiruns, the report CLI."""
 
+import itertools
 import json
+import math
 import os
 import subprocess
 import sys
@@ -9,16 +11,20 @@ from pathlib import Path
 import pytest
 import torch
 
-from torchrl_robust.evaluation.record import SLIM_STATE_KEYS, record_sweep
-from torchrl_robust.evaluation.report import (
+from torchrl_robust.evaluation.analysis import (
     MIN_PAIRED_CONDITIONS,
-    compare_across_seeds,
+    analyse_study,
     compare_paired,
-    load_episodes,
     run_scores,
 )
+from torchrl_robust.evaluation.record import SLIM_STATE_KEYS, record_sweep
+from torchrl_robust.evaluation.render import render_markdown
+from torchrl_robust.evaluation.report import write_report
+from torchrl_robust.evaluation.stats import compare_across_seeds
+from torchrl_robust.evaluation.study import load_episodes
 
 ROOT = Path(__file__).resolve().parents[1]
+STUDY = Path("docs") / "results" / "hopper-v4"
 TINY = [
     "env=Hopper-v4", "logger=csv", "train.total_frames=600", "train.init_random_frames=300",
     "train.eval_every=0", "train.eval_episodes=1", "network.actor_cells=[16]",
@@ -44,10 +50,17 @@ def study(tmp_path_factory):
          *common, f"hydra.sweep.dir={root / 'grid'}")  # fmt: skip
     _run("run.py", "-m", "+sweep=action_perturbation", "grid.perturbations=[none,vertex:0.1]",
          *common, f"hydra.sweep.dir={root / 'actions'}")  # fmt: skip
+    before = _listing(root)
     report = ["--train", root / "train", "--grid", root / "grid", "--actions", root / "actions"]
     proc = _run("-m", "torchrl_robust.evaluation.report", *map(str, report), "--out", str(root / "report"))
     assert "4 runs scored" in proc.stdout
+    # the report only reads its inputs: not one file of the three sweeps was added or rewritten
+    assert {k: v for k, v in _listing(root).items() if not k.startswith("report/")} == before
     return root
+
+
+def _listing(root: Path) -> dict[str, int]:
+    return {str(p.relative_to(root)): p.stat().st_mtime_ns for p in root.rglob("*") if p.is_file()}
 
 
 def test_reproduce_script_evaluates_finished_runs_once_and_reports(study, tmp_path):
@@ -199,7 +212,7 @@ def test_across_seeds_interval_and_verdict():
 def test_paired_comparison_uses_only_shared_conditions():
     def row(label, seed, mass, returns):
         return {"label": label, "seed": seed, "kind": "none", "mass": mass, "friction": 1.0, "level": 0.0,
-                "returns": returns, "seeds": [7, 8]}  # fmt: skip
+                "returns": returns, "episode_seeds": [7, 8]}  # fmt: skip
 
     rows = [
         row("A", 0, 1.0, [10.0, 20.0]),
@@ -221,7 +234,7 @@ def test_cells_without_episodes_are_scored_from_their_means_and_paired_per_cell(
     def row(label, seed, mass, mean, returns=None):
         seeds = None if returns is None else [7, 8]
         return {"label": label, "seed": seed, "kind": "none", "mass": mass, "friction": 1.0, "level": 0.0,
-                "return_mean": mean, "returns": returns, "seeds": seeds}  # fmt: skip
+                "return_mean": mean, "returns": returns, "episode_seeds": seeds}  # fmt: skip
 
     masses = [0.1 * i for i in range(1, MIN_PAIRED_CONDITIONS + 1)]
     rows = [row("A", 0, m, 10.0 + m) for m in masses] + [row("B", 0, m, 4.0 + m) for m in masses]
@@ -235,3 +248,79 @@ def test_cells_without_episodes_are_scored_from_their_means_and_paired_per_cell(
     # too few shared conditions: the difference and interval, but no verdict
     few = compare_paired(rows[:2] + rows[MIN_PAIRED_CONDITIONS : MIN_PAIRED_CONDITIONS + 2], "A", "B")
     assert few["conditions"] == 2 and few["significant"] is None
+
+
+def test_permutation_p_is_the_share_of_splits_as_far_from_zero():
+    """Exact: every split of the pooled runs, counted independently of SciPy (unequal sizes too)."""
+    first, second = [3.0, 9.0, 4.0, 12.0, 7.0], [1.0, 6.0, 2.0]
+    pooled, observed = first + second, abs(sum(first) / 5 - sum(second) / 3)
+    splits = list(itertools.combinations(range(8), 5))
+    far = 0
+    for idx in splits:
+        a = [pooled[i] for i in idx]
+        b = [pooled[i] for i in range(8) if i not in idx]
+        far += abs(sum(a) / 5 - sum(b) / 3) >= observed - 1e-9
+    out = compare_across_seeds(first, second)
+    assert out["exact"] and out["p_permutation"] == pytest.approx(far / len(splits))
+    assert out["min_p"] == pytest.approx(1 / len(splits))  # unequal sizes: no mirror split
+    # past max_permutations the p-value is a Monte-Carlo estimate of the same share, reproducible by seed
+    first, second = [0.0, 3.0, 5.0, 9.0, 11.0, 4.0, 8.0], [2.0, 1.0, 4.0, 6.0, 3.0, 5.0, 0.0]
+    exact = compare_across_seeds(first, second)  # 3432 splits
+    drawn = compare_across_seeds(first, second, max_permutations=2000)
+    assert exact["exact"] and not drawn["exact"] and 0.1 < exact["p_permutation"] < 0.9
+    assert drawn["p_permutation"] == pytest.approx(exact["p_permutation"], abs=0.04)  # ~4 standard errors
+    assert drawn == compare_across_seeds(first, second, max_permutations=2000)
+    assert drawn["min_p"] == pytest.approx(1 / 2001)
+
+
+def test_bootstrap_interval_is_seeded_and_one_run_gives_none():
+    first, second = [100.0, 140.0, 90.0, 160.0], [80.0, 20.0, 70.0]
+    out = compare_across_seeds(first, second, seed=3)
+    assert out == compare_across_seeds(first, second, seed=3)  # the same seed, the same interval
+    other = compare_across_seeds(first, second, seed=4)
+    assert (other["ci_low"], other["ci_high"]) != (out["ci_low"], out["ci_high"])  # and it does resample
+    assert other["p_permutation"] == out["p_permutation"]  # exact: no draws
+    # percentile bootstrap of mean(first) − mean(second): inside the extreme resamples' range
+    assert 90.0 - 80.0 <= out["ci_low"] < out["difference"] < out["ci_high"] <= 160.0 - 20.0
+    one = compare_across_seeds([5.0], [1.0, 2.0])
+    assert one["significant"] is None and math.isnan(one["ci_low"]) and math.isnan(one["p_permutation"])
+    with pytest.raises(ValueError, match="runs on both sides, got 0 and 2"):
+        compare_across_seeds([], [1.0, 2.0])
+
+
+def test_render_fills_the_template_and_shows_one_run_comparisons_as_dashes():
+    def row(label, seed, mass, ret):
+        return {"label": label, "seed": seed, "alpha": 0.1, "kind": "none", "mass": mass, "friction": 1.0,
+                "level": 0.0, "returns": [ret, ret + 2.0], "episode_seeds": [7, 8]}  # fmt: skip
+
+    rows = [row("EAR-DDPG", s, m, 100.0 + s + m) for s in (0, 1) for m in (0.5, 1.0)]
+    rows += [row("DDPG", 0, m, 50.0 + m) for m in (0.5, 1.0)]
+    analysis = analyse_study([], rows)
+    md = render_markdown(analysis, "Before.\n\n$across_seeds\n\n$$5 after.\n")
+    lines = md.splitlines()
+    assert lines[2] == "Before." and lines[-1] == "$5 after."  # $$ is a literal dollar
+    (grid_mean,) = [ln for ln in lines if "| grid_mean |" in ln]
+    assert grid_mean.endswith("| 2 vs 1 | – | no verdict (1 run) |") and "| – |" in grid_mean
+    assert "Training cost" not in md and "## Runs" not in md  # no training runs: no empty tables
+    with pytest.raises(ValueError, match=r"names \$scorse, which is not a section"):
+        render_markdown(analysis, "$scorse")
+
+
+def test_report_refuses_to_write_into_its_inputs(tmp_path):
+    with pytest.raises(ValueError, match="is the mass_friction sweep it reads"):
+        write_report(tmp_path / "train", tmp_path, tmp_path)
+
+
+def test_committed_study_report_is_what_its_record_gives(tmp_path, monkeypatch):
+    """docs/results/hopper-v4/results.{md,json} are the report of the record next to them, in its template."""
+    monkeypatch.chdir(ROOT)  # the committed results.json names the record by its relative path
+    record = STUDY / "record"
+    payload = write_report(
+        record / "train", record / "mass_friction", tmp_path, actions_dir=record / "action_perturbation",
+        template=STUDY / "results.template.md", plots=False,
+    )  # fmt: skip
+    assert (tmp_path / "results.md").read_text() == (STUDY / "results.md").read_text()
+    committed = json.loads((STUDY / "results.json").read_text())
+    assert json.loads(json.dumps({**payload, "plots": committed["plots"]}, default=float)) == committed
+    for name in ("summary_training.csv", "summary_mass_friction.csv", "summary_action_perturbation.csv"):
+        assert (tmp_path / name).read_text() == (STUDY / name).read_text(), name

@@ -1,4 +1,15 @@
-"""Robustness evaluation: parameter and action-perturbation grids, sweep summaries, plots, study reports."""
+"""Robustness evaluation: parameter and action-perturbation grids, sweep summaries, plots, study reports.
+
+Layers, each importing only those below it (``tests/test_evaluation.py`` checks):
+
+1. reading and numbers: :mod:`.sweep` (job folders, ``grid.json``, ``result.json``),
+   :mod:`.stats` (SciPy intervals and tests);
+2. evaluating and aggregating: :mod:`.grid`, :mod:`.summary`, :mod:`.record`, :mod:`.study`;
+3. :mod:`.job` (the ``checkpoint=`` job), :mod:`.plots`, :mod:`.analysis` (the report's statistics);
+4. :mod:`.render` (the report's Markdown);
+5. entry points: :mod:`.summarize` (Hydra callback, ``python -m torchrl_robust.evaluation``),
+   :mod:`.report` (``python -m torchrl_robust.evaluation.report``).
+"""
 
 from torchrl_robust.evaluation.grid import (
     PERTURBATION_KINDS,
@@ -8,8 +19,10 @@ from torchrl_robust.evaluation.grid import (
     parse_perturbation,
 )
 from torchrl_robust.evaluation.job import find_runs, run_grid_job
-from torchrl_robust.evaluation.stats import mean_ci
-from torchrl_robust.evaluation.summary import SummaryCallback, algo_label, collect_rows, write_summary
+from torchrl_robust.evaluation.stats import compare_across_seeds, mean_ci
+from torchrl_robust.evaluation.summarize import SummaryCallback, summarize_sweep
+from torchrl_robust.evaluation.summary import algo_label, collect_rows, write_summary
+from torchrl_robust.evaluation.sweep import job_dirs
 
 __all__ = [
     "PERTURBATION_KINDS",
@@ -21,11 +34,13 @@ __all__ = [
     "compare_paired",
     "evaluate_grid",
     "find_runs",
+    "job_dirs",
     "load_run",
     "mean_ci",
     "parse_perturbation",
     "record_sweep",
     "run_grid_job",
+    "summarize_sweep",
     "write_report",
     "write_summary",
 ]
@@ -33,8 +48,7 @@ __all__ = [
 # lazy, so that ``python -m torchrl_robust.evaluation.report`` (or ``.record``) does not import the
 # module twice
 _LAZY = {
-    "compare_across_seeds": "report",
-    "compare_paired": "report",
+    "compare_paired": "analysis",
     "write_report": "report",
     "record_sweep": "record",
 }

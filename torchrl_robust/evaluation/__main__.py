@@ -2,6 +2,6 @@
 
 import sys
 
-from torchrl_robust.evaluation.summary import main
+from torchrl_robust.evaluation.summarize import main
 
 sys.exit(main())

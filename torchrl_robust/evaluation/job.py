@@ -10,6 +10,7 @@ from typing import Any
 
 from torchrl_robust.config import Config
 from torchrl_robust.evaluation.grid import evaluate_grid
+from torchrl_robust.evaluation.sweep import GRID_FILE, read_grid
 
 __all__ = ["find_runs", "run_grid_job"]
 
@@ -47,10 +48,9 @@ def _finished(out_dir: Path, checkpoint: str, request: dict, runs: list[Path]) -
     """The job's earlier ``grid.json`` if it answers the same request on the same checkpoints."""
     from torchrl_robust.trainers.checkpoint import CheckpointManager
 
-    path = out_dir / "grid.json"
-    if not path.exists():
+    payload = read_grid(out_dir)
+    if payload is None:
         return None
-    payload = json.loads(path.read_text())
     if payload.get("checkpoint") != checkpoint or payload.get("grid") != request:
         return None
     done = {(r["run"]["run_dir"], r["run"]["frames"]) for r in payload["runs"]}
@@ -92,7 +92,7 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
             )
         )
     payload = {"checkpoint": str(cfg.checkpoint), "grid": request, "runs": runs}
-    tmp = out_dir / "grid.json.tmp"
+    tmp = out_dir / f"{GRID_FILE}.tmp"
     tmp.write_text(json.dumps(payload, indent=1, default=float))
     with open(out_dir / "grid.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=_GRID_COLUMNS, extrasaction="ignore")
@@ -100,5 +100,5 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
         for run in runs:
             for row in run["rows"]:
                 writer.writerow({**run["run"], **row})
-    os.replace(tmp, out_dir / "grid.json")  # last: its presence marks the job as done
+    os.replace(tmp, out_dir / GRID_FILE)  # last: its presence marks the job as done
     return payload

@@ -29,13 +29,13 @@ from pathlib import Path
 
 import torch
 
-from torchrl_robust.evaluation.summary import _job_dirs
+from torchrl_robust.evaluation.sweep import GRID_FILE, RESULT_FILE, job_dirs
 from torchrl_robust.trainers.checkpoint import CheckpointManager, run_complete
 
 __all__ = ["EVAL_FILES", "SLIM_STATE_KEYS", "TRAIN_FILES", "main", "record_sweep"]
 
-TRAIN_FILES = (".hydra/overrides.yaml", "config.yaml", "result.json", "metrics.csv")
-EVAL_FILES = (".hydra/overrides.yaml", "grid.json", "grid.csv")
+TRAIN_FILES = (".hydra/overrides.yaml", "config.yaml", RESULT_FILE, "metrics.csv")
+EVAL_FILES = (".hydra/overrides.yaml", GRID_FILE, "grid.csv")
 # what load_run and the adversary's evaluation read from a checkpoint
 SLIM_STATE_KEYS = ("run_state", "actor", "critic", "adversary", "obs_norm", "config")
 
@@ -85,8 +85,8 @@ def record_sweep(sweep_dir: str | Path, out_dir: str | Path, *, training: bool) 
     """
     out = Path(out_dir)
     recorded = []
-    for job in _job_dirs(Path(sweep_dir)):
-        done = run_complete(job) if training else (job / "grid.json").exists()
+    for job in job_dirs(sweep_dir):
+        done = run_complete(job) if training else (job / GRID_FILE).exists()
         if not done:
             continue
         out.mkdir(parents=True, exist_ok=True)

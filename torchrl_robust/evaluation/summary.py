@@ -1,33 +1,34 @@
-"""Gather a sweep folder into ``summary.csv`` / ``summary.json`` and plots.
+"""Gather a sweep folder into ``summary.csv`` / ``summary.json``: one row per run × cell, means over seeds.
 
-``python -m torchrl_robust.evaluation <sweep dir>`` rebuilds both from the
-job folders (each holding ``grid.json`` for an evaluation job, ``result.json`` for a
-training job); a job folder with neither is listed as failed. The same runs at
-the end of every multirun through :class:`SummaryCallback`.
+The aggregation layer of :mod:`torchrl_robust.evaluation`: it reads job folders through
+:mod:`~torchrl_robust.evaluation.sweep` (``grid.json`` for an evaluation job,
+``result.json`` for a training job; a job folder with neither is listed as failed or
+incomplete) and draws nothing itself. Plots sit above it
+(:mod:`~torchrl_robust.evaluation.plots`), and the Hydra callback and the
+``python -m torchrl_robust.evaluation <sweep dir>`` CLI on top
+(:mod:`~torchrl_robust.evaluation.summarize`) call both.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import os
-import sys
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from hydra.experimental.callback import Callback
-
 from torchrl_robust.evaluation.stats import mean_ci
+from torchrl_robust.evaluation.sweep import grid_records, job_dirs, read_job_status, read_result
 
 __all__ = [
     "LABEL_ORDER",
     "SUMMARY_COLUMNS",
-    "SummaryCallback",
     "algo_label",
     "collect_rows",
     "ordered_labels",
     "write_summary",
+    "write_summary_csv",
 ]
 
 SUMMARY_COLUMNS = [
@@ -80,43 +81,24 @@ def ordered_labels(labels) -> list[str]:
     return [lb for lb in LABEL_ORDER if lb in labels] + sorted(labels - set(LABEL_ORDER))
 
 
-def _job_dirs(sweep_dir: Path) -> list[Path]:
-    return sorted(p.parent.parent for p in sweep_dir.glob("*/.hydra/overrides.yaml"))
+# the fields of a run × cell record (:func:`~torchrl_robust.evaluation.sweep.grid_records`) a row keeps
+_CELL_FIELDS = ("algo", "alpha", "seed", "env", "mass", "friction", "level", "return_mean", "return_std",
+                "ci_low", "ci_high", "episodes", "run_dir")  # fmt: skip
+
+
+def _ok_row(job: Path, record: dict[str, Any]) -> dict[str, Any]:
+    label = algo_label(record["algo"], record.get("update_ratio"), record.get("schedule"))
+    fields = {k: record[k] for k in _CELL_FIELDS}
+    return {"job": job.name, "status": "ok", "label": label, "perturbation": record["kind"], **fields}
 
 
 def _rows_of_job(job: Path) -> list[dict[str, Any]]:
     base = {"job": job.name}
-    grid = job / "grid.json"
-    if grid.exists():
-        rows = []
-        for run in json.loads(grid.read_text())["runs"]:
-            info = run["run"]
-            for cell in run["rows"]:
-                rows.append(
-                    {
-                        **base,
-                        "status": "ok",
-                        "algo": info["algo"],
-                        "label": algo_label(info["algo"], info.get("update_ratio"), info.get("schedule")),
-                        "alpha": info["alpha"],
-                        "seed": info["seed"],
-                        "env": info["env"],
-                        "mass": cell["mass"],
-                        "friction": cell["friction"],
-                        "perturbation": cell["kind"],
-                        "level": cell["level"],
-                        "return_mean": cell["return_mean"],
-                        "return_std": cell["return_std"],
-                        "ci_low": cell["ci_low"],
-                        "ci_high": cell["ci_high"],
-                        "episodes": cell["episodes"],
-                        "run_dir": info["run_dir"],
-                    }
-                )
-        return rows
-    result = job / "result.json"
-    if result.exists():
-        r = json.loads(result.read_text())
+    records = grid_records(job)
+    if records is not None:
+        return [_ok_row(job, rec) for rec in records]
+    r = read_result(job)
+    if r is not None:
         return [
             {
                 **base,
@@ -137,10 +119,10 @@ def _rows_of_job(job: Path) -> list[dict[str, Any]]:
             }
         ]
     overrides = (job / ".hydra" / "overrides.yaml").read_text().strip().replace("\n", " ")
-    status_file = job / "job_status.json"
-    if not status_file.exists():
+    status = read_job_status(job)
+    if status is None:
         return [{**base, "status": "incomplete", "error": f"no result yet (overrides: {overrides})"}]
-    error = json.loads(status_file.read_text()).get("error") or "no grid.json or result.json"
+    error = status.get("error") or "no grid.json or result.json"
     error = f"{error} (overrides: {overrides})"
     log = next(iter(job.glob("*.log")), None)
     if log is not None and log.stat().st_size:
@@ -150,8 +132,7 @@ def _rows_of_job(job: Path) -> list[dict[str, Any]]:
 
 def collect_rows(sweep_dir: str | Path) -> list[dict[str, Any]]:
     """One row per run × cell (and one ``failed`` row per job without results)."""
-    sweep_dir = Path(sweep_dir)
-    return [row for job in _job_dirs(sweep_dir) for row in _rows_of_job(job)]
+    return [row for job in job_dirs(sweep_dir) for row in _rows_of_job(job)]
 
 
 def _aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -177,83 +158,66 @@ def _aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def write_summary(sweep_dir: str | Path, *, plots: bool = True) -> dict[str, Any]:
-    """Writes ``summary.csv``, ``summary.json`` (and PNG plots) at ``sweep_dir``; returns the JSON content."""
+def _replace_atomically(path: Path, write: Callable[[Path], object]) -> None:
+    # concurrent jobs refresh the summary from their own processes: write aside, then rename
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def write_summary_csv(rows: Iterable[dict[str, Any]], path: str | Path) -> Path:
+    """Writes summary rows (:func:`collect_rows`) as a CSV of :data:`SUMMARY_COLUMNS` at ``path``, atomically.
+
+    Examples:
+        >>> import tempfile
+        >>> path = write_summary_csv([{"status": "ok", "label": "DDPG"}], Path(tempfile.mkdtemp()) / "s.csv")
+        >>> path.read_text().splitlines()[1]
+        'ok,,,DDPG,,,,,,,,,,,,,,'
+    """
+    path = Path(path)
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=SUMMARY_COLUMNS, extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(rows)
+
+    _replace_atomically(path, write)
+    return path
+
+
+def write_summary(
+    sweep_dir: str | Path, *, plots: Callable[[Path, Path], list[Path]] | bool = False
+) -> dict[str, Any]:
+    """Writes ``summary.csv`` and ``summary.json`` at ``sweep_dir``; returns the JSON content.
+
+    Args:
+        sweep_dir: a sweep folder (:func:`~torchrl_robust.evaluation.sweep.job_dirs`).
+        plots: ``False``, or a function ``(summary_csv, out_dir) -> paths`` that draws
+            plots from the summary (e.g. :func:`~torchrl_robust.evaluation.plots.plot_summary`),
+            called when some row is ``ok``; the paths go into ``summary.json``. The summary
+            sits below the plots, so it does not import them:
+            :func:`~torchrl_robust.evaluation.summarize.summarize_sweep` does both.
+    """
+    if plots is True:
+        raise ValueError(
+            "write_summary(plots=True): the summary no longer imports the plots; call "
+            "torchrl_robust.evaluation.summarize_sweep(sweep_dir), or pass "
+            "plots=torchrl_robust.evaluation.plots.plot_summary."
+        )
     sweep_dir = Path(sweep_dir)
     rows = collect_rows(sweep_dir)
-    # atomic: concurrent jobs refresh the summary from their own processes
-    tmp = sweep_dir / f".summary.csv.{os.getpid()}.tmp"
-    with open(tmp, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=SUMMARY_COLUMNS, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
-    os.replace(tmp, sweep_dir / "summary.csv")
+    write_summary_csv(rows, sweep_dir / "summary.csv")
     failed = sorted({r["job"] for r in rows if r["status"] != "ok"})
     payload = {
         "sweep_dir": str(sweep_dir),
-        "jobs": len(_job_dirs(sweep_dir)),
+        "jobs": len(job_dirs(sweep_dir)),
         "failed_jobs": failed,
         "rows": len(rows),
         "by_algorithm": _aggregate(rows),
     }
     if plots and any(r["status"] == "ok" for r in rows):
-        from torchrl_robust.evaluation.plots import plot_summary
-
-        payload["plots"] = [str(p) for p in plot_summary(sweep_dir / "summary.csv", sweep_dir)]
-    tmp = sweep_dir / f".summary.json.{os.getpid()}.tmp"
-    tmp.write_text(json.dumps(payload, indent=2, default=float))
-    os.replace(tmp, sweep_dir / "summary.json")
+        payload["plots"] = [str(p) for p in plots(sweep_dir / "summary.csv", sweep_dir)]
+    text = json.dumps(payload, indent=2, default=float)
+    _replace_atomically(sweep_dir / "summary.json", lambda tmp: tmp.write_text(text))
     return payload
-
-
-class SummaryCallback(Callback):
-    """Hydra callback: keeps the sweep's summary current and draws the plots when a multirun ends.
-
-    After every job (in the job's process) it records the job's status in
-    ``job_status.json`` and rewrites the summary without plots, so a sweep whose
-    multirun aborts on a failed job still has a summary listing it as failed; at
-    the end of the multirun it rewrites the summary with plots.
-    """
-
-    def on_job_end(self, config, job_return, **kwargs) -> None:
-        """Records the job's status and refreshes the summary (multirun jobs only)."""
-        from hydra.core.utils import JobStatus
-        from hydra.types import RunMode
-
-        if config.hydra.mode != RunMode.MULTIRUN:
-            return
-        job_dir = Path(config.hydra.runtime.output_dir)
-        failed = job_return.status == JobStatus.FAILED
-        status = {
-            "status": "failed" if failed else "ok",
-            "error": repr(job_return._return_value) if failed else None,
-        }
-        tmp = job_dir / "job_status.json.tmp"
-        tmp.write_text(json.dumps(status))
-        os.replace(tmp, job_dir / "job_status.json")
-        write_summary(Path(config.hydra.sweep.dir), plots=False)
-
-    def on_multirun_end(self, config, **kwargs) -> None:
-        """Gathers every job folder of the sweep (failed jobs included)."""
-        payload = write_summary(Path(config.hydra.sweep.dir))
-        print(
-            f"[torchrl_robust] summary of {payload['jobs']} jobs ({len(payload['failed_jobs'])} failed): "
-            f"{Path(config.hydra.sweep.dir) / 'summary.csv'}"
-        )
-
-
-def main(argv: list[str] | None = None) -> int:
-    """CLI: rebuild ``summary.csv``, ``summary.json`` and plots of a sweep folder."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("sweep_dir", type=Path)
-    parser.add_argument("--no-plots", action="store_true")
-    args = parser.parse_args(argv)
-    if not args.sweep_dir.is_dir():
-        parser.error(f"{args.sweep_dir} is not a folder")
-    payload = write_summary(args.sweep_dir, plots=not args.no_plots)
-    print(json.dumps({k: payload[k] for k in ("jobs", "failed_jobs", "rows")}, indent=2))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

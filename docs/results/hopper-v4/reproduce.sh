@@ -9,6 +9,8 @@ STUDY="${STUDY:-outputs/study/hopper-v4}"    # the training sweep (fixed in conf
 EVAL="${EVAL:-outputs/study/hopper-v4-eval}"  # the evaluation sweeps
 REPORT="${REPORT:-docs/results/hopper-v4}"
 RECORD="${RECORD:-$REPORT/record}"          # what the report reads (see torchrl_robust.evaluation.record)
+# the study's prose around the generated tables of results.md
+TEMPLATE="${TEMPLATE:-docs/results/hopper-v4/results.template.md}"
 # extra Hydra overrides for the evaluation jobs (the tests shrink the grids with it)
 read -r -a EVAL_ARGS <<< "${EVAL_OVERRIDES:-}"
 export WANDB_MODE="${WANDB_MODE:-disabled}"
@@ -46,5 +48,5 @@ fi
 
 if [[ $stage == report || $stage == all ]]; then
   python -m torchrl_robust.evaluation.report --train "$RECORD/train" --grid "$RECORD/mass_friction" \
-    --actions "$RECORD/action_perturbation" --out "$REPORT"
+    --actions "$RECORD/action_perturbation" --out "$REPORT" --template "$TEMPLATE"
 fi

@@ -1,0 +1,319 @@
+"""The study report's statistics: per-run scores, per-algorithm intervals, the two kinds of comparison.
+
+Two kinds of comparison, because they answer different questions:
+
+- **across training seeds** (the question "is algorithm A more robust than B?"): a
+  score per run (e.g. the mean return over the whole mass × friction grid), then the
+  difference of the algorithms' mean scores, with a percentile-bootstrap 95% interval
+  (resampling each algorithm's runs) for its spread and an exact permutation test for
+  the verdict (:func:`~torchrl_robust.evaluation.stats.compare_across_seeds`, SciPy).
+  With 3 runs per algorithm the bootstrap interval under-covers, and no permutation
+  p-value can fall below 0.1: such a comparison is *not significant* by construction,
+  and the report says so.
+- **paired over test conditions** (given these trained runs, where does A beat B?):
+  per (cell, episode seed), the return averaged over each algorithm's runs; the
+  conditions are shared (same episode seeds everywhere), so TorchRL's
+  :func:`~torchrl.collectors.paired_comparison` applies (:func:`compare_paired`). Where
+  some run's record has only cell means (:mod:`torchrl_robust.evaluation.record`), the
+  conditions are cells. Its interval leaves out training-seed variance and must not be
+  read as the answer to the first question.
+
+:func:`analyse_study` computes everything the report shows; rendering it is
+:mod:`~torchrl_robust.evaluation.render`'s job.
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torchrl.collectors import paired_comparison
+
+from torchrl_robust.evaluation.stats import compare_across_seeds, mean_ci
+from torchrl_robust.evaluation.study import cell_mean
+from torchrl_robust.evaluation.summary import ordered_labels
+
+__all__ = [
+    "MIN_PAIRED_CONDITIONS",
+    "SCORES",
+    "StudyAnalysis",
+    "analyse_study",
+    "compare_paired",
+    "nominal_gait",
+    "run_scores",
+]
+
+# fewer shared conditions than this: compare_paired gives the difference and interval, no verdict
+MIN_PAIRED_CONDITIONS = 10
+
+# per-run robustness scores
+SCORES = {
+    "nominal": "return at mass × 1, friction × 1 (the action-perturbation sweep's `none`)",
+    "grid_mean": "mean return over all mass × friction cells",
+    "worst_cell": "lowest cell mean over the mass × friction grid",
+    "mass_mean": "mean return over the masses at friction × 1",
+    "attacked": "return under the vertex attack at the run's training α, nominal dynamics",
+}
+
+RunKey = tuple[str, int]  # (label, training seed)
+
+
+def run_scores(episodes: Sequence[dict], actions: Sequence[dict] = ()) -> dict[RunKey, dict[str, float]]:
+    """``(label, training seed)`` → the :data:`SCORES` of that run (NaN where a sweep lacks the cell).
+
+    Args:
+        episodes: rows of the mass × friction sweep (:func:`~.study.load_episodes`).
+        actions: rows of the action-perturbation sweep, for ``nominal`` and ``attacked``.
+    """
+    nan = float("nan")
+    cells: dict[RunKey, dict[tuple[float, float], float]] = defaultdict(dict)
+    for r in episodes:
+        if r["kind"] == "none":
+            cells[(r["label"], r["seed"])][(r["mass"], r["friction"])] = cell_mean(r)
+    nominal, attacked = {}, {}
+    for r in actions:
+        if (r["mass"], r["friction"]) != (1.0, 1.0):
+            continue
+        if r["kind"] == "none":
+            nominal[(r["label"], r["seed"])] = cell_mean(r)
+        elif r["kind"] == "vertex" and r["level"] == r["alpha"]:
+            attacked[(r["label"], r["seed"])] = cell_mean(r)
+    scores = {}
+    for key in sorted(set(cells) | set(nominal)):
+        grid = cells.get(key, {})
+        at_nominal_friction = [v for (m, f), v in grid.items() if f == 1.0]
+        scores[key] = {
+            "nominal": nominal.get(key, grid.get((1.0, 1.0), nan)),
+            "grid_mean": sum(grid.values()) / len(grid) if grid else nan,
+            "worst_cell": min(grid.values()) if grid else nan,
+            "mass_mean": sum(at_nominal_friction) / len(at_nominal_friction) if at_nominal_friction else nan,
+            "attacked": attacked.get(key, nan),
+        }
+    return scores
+
+
+def nominal_gait(actions: Sequence[dict]) -> dict[RunKey, dict[str, float]]:
+    """``(label, seed)`` → mean episode length and return per step at nominal dynamics, no perturbation.
+
+    Tells a policy that stands still (full-length episodes at about the alive bonus per
+    step) from one that moves and falls. Runs whose record kept no episode lengths are
+    left out.
+    """
+    out = {}
+    for r in actions:
+        if r["kind"] == "none" and (r["mass"], r["friction"]) == (1.0, 1.0) and r.get("lengths"):
+            lengths = r["lengths"]
+            out[(r["label"], r["seed"])] = {
+                "episode_length": sum(lengths) / len(lengths),
+                "return_per_step": sum(r["returns"]) / sum(lengths),
+            }
+    return out
+
+
+def compare_paired(
+    episodes: Sequence[dict], first: str, second: str, *, kind: str = "none", num_resamples: int = 10_000
+) -> dict[str, Any] | None:
+    """TorchRL's ``paired_comparison`` over the test conditions of ``kind`` cells both algorithms share.
+
+    A condition is a (cell, episode seed) pair when every row involved keeps its episodes'
+    returns, else a cell (a record rebuilt from cell means has no episodes; mixing the two
+    units would weight runs unevenly). Each algorithm's return in a condition is the mean
+    over its training runs; only the conditions both algorithms were evaluated on are used.
+    Under :data:`MIN_PAIRED_CONDITIONS` shared conditions there is no verdict
+    (``significant`` is ``None``). ``None`` when they share no condition.
+    """
+    rows = [r for r in episodes if r["label"] in (first, second) and r["kind"] == kind]
+    by_episode = all(r.get("returns") is not None for r in rows)
+    per: dict[str, dict[tuple, list[float]]] = {first: defaultdict(list), second: defaultdict(list)}
+    for r in rows:
+        cell = (r["mass"], r["friction"], r["level"])
+        if by_episode:
+            for s, ret in zip(r["episode_seeds"], r["returns"], strict=True):
+                per[r["label"]][(*cell, s)].append(ret)
+        else:
+            per[r["label"]][cell].append(cell_mean(r))
+    shared = sorted(set(per[first]) & set(per[second]))
+    if not shared:
+        return None
+    a = torch.tensor([sum(per[first][c]) / len(per[first][c]) for c in shared], dtype=torch.float64)
+    b = torch.tensor([sum(per[second][c]) / len(per[second][c]) for c in shared], dtype=torch.float64)
+    out = paired_comparison(
+        a, b, statistic="mean", num_resamples=num_resamples, generator=torch.Generator().manual_seed(0)
+    )
+    low, high = float(out["ci_low"]), float(out["ci_high"])
+    return {
+        "difference": float(out["estimate"]),
+        "ci_low": low,
+        "ci_high": high,
+        "probability_of_improvement": float(out["probability_of_improvement"]),
+        "conditions": len(shared),
+        "unit": "cell × episode seed" if by_episode else "cell",
+        # a bootstrap over a handful of conditions gives an interval, not evidence
+        "significant": None if len(shared) < MIN_PAIRED_CONDITIONS else not low <= 0.0 <= high,
+    }
+
+
+@dataclass
+class StudyAnalysis:
+    """Everything a study report shows, computed once (:func:`analyse_study`).
+
+    Attributes:
+        subject: the algorithm compared with each other one (``"EAR-DDPG"``).
+        reference: the algorithm the training cost is relative to (``"AR-DDPG (1:1)"``).
+        training: the training runs (:func:`~.study.load_training`).
+        labels: the algorithms with scores, in display order.
+        metrics: the :data:`SCORES` some run has (a sweep left out leaves the others NaN).
+        scores: :func:`run_scores`.
+        gait: :func:`nominal_gait`.
+        per_algorithm: label → score → :func:`~.stats.mean_ci` over its runs.
+        masses: the masses evaluated at friction × 1.
+        mass_means: label → per mass the mean over runs at friction × 1 (``None`` where none).
+        action_perturbations: label → ``kind:level`` → :func:`~.stats.mean_ci` over runs.
+        timing: label → median s / 1k steps, runs, training hours (and how many runs know them).
+        across_seeds: ``subject`` − each other label, per score (:func:`~.stats.compare_across_seeds`).
+        paired: ``subject`` − each other label over shared conditions (:func:`compare_paired`).
+    """
+
+    subject: str
+    reference: str
+    training: list[dict]
+    labels: list[str]
+    metrics: list[str]
+    scores: dict[RunKey, dict[str, float]]
+    gait: dict[RunKey, dict[str, float]]
+    per_algorithm: dict[str, dict[str, dict]]
+    masses: list[float]
+    mass_means: dict[str, list[float | None]]
+    action_perturbations: dict[str, dict[str, dict]]
+    timing: dict[str, dict[str, float]]
+    across_seeds: list[dict]
+    paired: list[dict]
+
+    def to_json(self) -> dict[str, Any]:
+        """The numbers of ``results.json``, keyed ``"<label>|seed=<seed>"`` where per run."""
+        return {
+            "timing": self.timing,
+            "scores": {f"{lb}|seed={seed}": s for (lb, seed), s in sorted(self.scores.items())},
+            "nominal_gait": {f"{lb}|seed={seed}": g for (lb, seed), g in sorted(self.gait.items())},
+            "per_algorithm": self.per_algorithm,
+            "action_perturbations": self.action_perturbations,
+            "across_seeds": self.across_seeds,
+            "paired": self.paired,
+        }
+
+
+def _run_means(rows: Sequence[dict], label: str, **match) -> list[float]:
+    """Each run's mean episode return in the rows of ``label`` whose fields equal ``match``."""
+    return [cell_mean(r) for r in rows if r["label"] == label and all(r[k] == v for k, v in match.items())]
+
+
+def _timing(training: Sequence[dict]) -> dict[str, dict[str, float]]:
+    by_label = defaultdict(list)
+    for r in training:
+        by_label[r["label"]].append(r)
+    out = {}
+    for lb in ordered_labels(by_label):
+        runs = by_label[lb]
+        # a record rebuilt from a published table may not know a run's training time
+        known = [r["train_time_s"] for r in runs if r.get("train_time_s") is not None]
+        out[lb] = {
+            # statistics.median averages the two middle values (torch's median takes the lower one)
+            "sec_per_1k_median": statistics.median(r["sec_per_1k_steps"] for r in runs),
+            "runs": len(runs),
+            "train_hours": sum(known) / 3600,
+            "train_hours_runs": len(known),
+        }
+    return out
+
+
+def _action_stats(actions: Sequence[dict]) -> dict[str, dict[str, dict]]:
+    conditions = sorted({(r["kind"], r["level"]) for r in actions}, key=lambda c: (c[0] != "none", c))
+    stats: dict[str, dict[str, dict]] = defaultdict(dict)
+    for lb in ordered_labels({r["label"] for r in actions}):
+        for kind, level in conditions:
+            name = f"{kind}:{level:g}" if kind != "none" else "none"
+            stats[lb][name] = mean_ci(_run_means(actions, lb, kind=kind, level=level))
+    return dict(stats)
+
+
+def _across_seeds(scores: dict, labels: list[str], metrics: list[str], subject: str) -> list[dict]:
+    def per_run(label: str, metric: str) -> list[float]:
+        return [s[metric] for (lb, _), s in sorted(scores.items()) if lb == label]
+
+    if subject not in labels:
+        return []
+    return [
+        {
+            "first": subject,
+            "second": other,
+            "metric": m,
+            **compare_across_seeds(per_run(subject, m), per_run(other, m)),
+        }
+        for other in labels
+        if other != subject
+        for m in metrics
+    ]
+
+
+def _paired(episodes: Sequence[dict], actions: Sequence[dict], labels: list[str], subject: str) -> list[dict]:
+    out = []
+    for other in [lb for lb in labels if lb != subject]:
+        for name, source, kind in (
+            ("mass × friction grid", episodes, "none"),
+            ("vertex attacks", actions, "vertex"),
+        ):
+            c = compare_paired(source, subject, other, kind=kind) if source else None
+            if c is not None:
+                out.append({"first": subject, "second": other, "conditions_of": name, **c})
+    return out
+
+
+def analyse_study(
+    training: Sequence[dict],
+    episodes: Sequence[dict],
+    actions: Sequence[dict] = (),
+    *,
+    subject: str = "EAR-DDPG",
+    reference: str = "AR-DDPG (1:1)",
+) -> StudyAnalysis:
+    """Scores every run and compares ``subject`` with each other algorithm, both ways.
+
+    Args:
+        training: the training runs (:func:`~.study.load_training`).
+        episodes: the mass × friction sweep's rows (:func:`~.study.load_episodes`).
+        actions: the action-perturbation sweep's rows (may be empty).
+        subject: the algorithm compared with each other one.
+        reference: the algorithm the training cost is relative to.
+    """
+    scores = run_scores(episodes, actions)
+    labels = ordered_labels({lb for lb, _ in scores})
+    metrics = [m for m in SCORES if any(s[m] == s[m] for s in scores.values())]  # NaN != NaN
+    per_algorithm = {
+        lb: {m: mean_ci([s[m] for (label, _), s in sorted(scores.items()) if label == lb]) for m in metrics}
+        for lb in labels
+    }
+    masses = sorted({r["mass"] for r in episodes if r["kind"] == "none" and r["friction"] == 1.0})
+    mass_means = {}
+    for lb in labels:
+        means = [_run_means(episodes, lb, kind="none", mass=m, friction=1.0) for m in masses]
+        mass_means[lb] = [sum(v) / len(v) if v else None for v in means]
+    return StudyAnalysis(
+        subject=subject,
+        reference=reference,
+        training=list(training),
+        labels=labels,
+        metrics=metrics,
+        scores=scores,
+        gait=nominal_gait(actions),
+        per_algorithm=per_algorithm,
+        masses=masses,
+        mass_means=mass_means,
+        action_perturbations=_action_stats(actions) if actions else {},
+        timing=_timing(training),
+        across_seeds=_across_seeds(scores, labels, metrics, subject),
+        paired=_paired(episodes, actions, labels, subject),
+    )
