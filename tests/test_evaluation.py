@@ -1,5 +1,6 @@
-"""Robustness grids on a short-trained Hopper-v4 policy, sweeps through Hydra launchers, plots."""
+"""Robustness grids on a short-trained Hopper-v4 policy, sweeps through Hydra launchers, plots, layers."""
 
+import ast
 import csv
 import json
 import os
@@ -16,6 +17,16 @@ from torchrl_robust.evaluation.summary import SUMMARY_COLUMNS
 from torchrl_robust.trainers import train
 
 ROOT = Path(__file__).resolve().parents[1]
+EVALUATION = ROOT / "torchrl_robust" / "evaluation"
+# each module imports only modules of lower layers (the package docstring lists them)
+LAYERS = {
+    "sweep": 1, "stats": 1,
+    "grid": 2, "summary": 2, "record": 2,
+    "job": 3, "plots": 3, "study": 3,
+    "analysis": 4,
+    "render": 5,
+    "summarize": 6, "report": 6,
+}  # fmt: skip
 
 
 def _train_tiny(run_dir, algo="ear_ddpg", seed=0):
@@ -240,3 +251,66 @@ def test_write_summary_lists_incomplete_jobs(tmp_path):
     payload = write_summary(tmp_path)
     assert payload["jobs"] == 1 and payload["failed_jobs"] == ["0_job"]
     assert _summary(tmp_path)[0]["status"] == "incomplete"
+
+
+def _evaluation_imports(path: Path) -> set[str]:
+    """The ``torchrl_robust.evaluation`` modules a file imports, at the top or inside functions."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if (
+            isinstance(node, ast.ImportFrom)
+            and node.module
+            and node.module.startswith("torchrl_robust.evaluation.")
+        ):
+            found.add(node.module.split(".")[2])
+        elif isinstance(node, ast.Import):
+            found |= {
+                a.name.split(".")[2] for a in node.names if a.name.startswith("torchrl_robust.evaluation.")
+            }
+    return found
+
+
+def test_evaluation_modules_import_only_lower_layers():
+    modules = {p.stem for p in EVALUATION.glob("*.py")} - {"__init__", "__main__"}
+    assert modules == set(LAYERS), f"place the new module(s) {modules - set(LAYERS)} in LAYERS"
+    upward = {
+        (name, imported)
+        for name in modules
+        for imported in _evaluation_imports(EVALUATION / f"{name}.py")
+        if LAYERS[imported] >= LAYERS[name]
+    }
+    assert not upward, f"imports of a module's own or a higher layer: {sorted(upward)}"
+
+
+def test_reading_and_summaries_load_no_plots():
+    """The package and the summary import neither the plots nor matplotlib (the optional plots extra)."""
+    code = (
+        "import sys, torchrl_robust.evaluation, torchrl_robust.evaluation.summary; "
+        "print(sorted(m for m in sys.modules if m in ('matplotlib', 'torchrl_robust.evaluation.plots', "
+        "'torchrl_robust.evaluation.report')))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert proc.stdout.strip() == "[]"
+
+
+def test_write_summary_draws_only_with_a_plot_function(tmp_path):
+    with pytest.raises(ValueError, match="summarize_sweep"):
+        write_summary(tmp_path, plots=True)
+    job = tmp_path / "0_job"
+    (job / ".hydra").mkdir(parents=True)
+    (job / ".hydra" / "overrides.yaml").write_text("- seed=0\n")
+    result = {"status": "complete", "algo": "ddpg", "alpha": 0.1, "seed": 0, "env": "Hopper-v4",
+              "final_eval_return": 12.0}  # fmt: skip
+    (job / "result.json").write_text(json.dumps(result))
+    drawn = []
+
+    def plot(summary_csv, out):
+        drawn.append((summary_csv, out))
+        return [out / "fake.png"]
+
+    payload = write_summary(tmp_path, plots=plot)
+    assert drawn == [(tmp_path / "summary.csv", tmp_path)] and payload["plots"] == [
+        str(tmp_path / "fake.png")
+    ]
+    assert json.loads((tmp_path / "summary.json").read_text())["plots"] == payload["plots"]
+    assert _summary(tmp_path)[0]["label"] == "DDPG" and _summary(tmp_path)[0]["return_mean"] == "12.0"

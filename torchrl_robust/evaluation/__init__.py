@@ -4,10 +4,12 @@ Layers, each importing only those below it (``tests/test_evaluation.py`` checks)
 
 1. reading and numbers: :mod:`.sweep` (job folders, ``grid.json``, ``result.json``),
    :mod:`.stats` (SciPy intervals and tests);
-2. evaluating and aggregating: :mod:`.grid`, :mod:`.summary`, :mod:`.record`, :mod:`.study`;
-3. :mod:`.job` (the ``checkpoint=`` job), :mod:`.plots`, :mod:`.analysis` (the report's statistics);
-4. :mod:`.render` (the report's Markdown);
-5. entry points: :mod:`.summarize` (Hydra callback, ``python -m torchrl_robust.evaluation``),
+2. evaluating and aggregating: :mod:`.grid`, :mod:`.summary` (``summary.csv``, algorithm labels),
+   :mod:`.record`;
+3. :mod:`.job` (the ``checkpoint=`` job), :mod:`.plots`, :mod:`.study` (the report's inputs);
+4. :mod:`.analysis` (the report's statistics);
+5. :mod:`.render` (the report's Markdown);
+6. entry points: :mod:`.summarize` (Hydra callback, ``python -m torchrl_robust.evaluation``),
    :mod:`.report` (``python -m torchrl_robust.evaluation.report``).
 """
 
