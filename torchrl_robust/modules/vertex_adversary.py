@@ -476,7 +476,7 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
         with params.to_module(self.critic, preserve_module_state=False), torch.enable_grad():
             probe = action.clone().requires_grad_(True)
             q = self._critic_value(obs, probe)
-            (grad,) = torch.autograd.grad(q.sum(), probe, allow_unused=True)
+            grad = torch.autograd.grad(q.sum(), probe, allow_unused=True)[0] if q.requires_grad else None
         if grad is None:
             raise ValueError(
                 f"search='sign': the critic's output does not depend on {self.action_key!r} (no gradient "

@@ -1,0 +1,156 @@
+"""Reliability probes: each one a failure a user hit, turned into the clear error or the kept data."""
+
+import csv
+import json
+import multiprocessing as mp
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+import torch
+from conftest import make_critic, tiny_run
+from torchrl.data import Bounded
+
+from torchrl_robust import VertexAdversaryModule, mix_actions
+from torchrl_robust.config import compose_config
+from torchrl_robust.trainers import train
+from torchrl_robust.trainers.trainer import Trainer
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _rows(run_dir: Path) -> list[tuple[int, str]]:
+    with (run_dir / "metrics.csv").open() as f:
+        return [(int(r["step"]), r["key"]) for r in csv.DictReader(f)]
+
+
+def test_non_finite_loss_stops_before_the_optimiser_step(tmp_path):
+    cfg = compose_config([*tiny_run(env="Pendulum-v1", cells=(8,)), "logger=none", "algo=ear_ddpg"])
+    trainer = Trainer(cfg, tmp_path)
+    batch = trainer.env.rollout(32, break_when_any_done=False)  # random actions, both players
+    batch["next", "reward"][3] = float("nan")
+    before = [p.detach().clone() for p in trainer.loss.parameters()]
+    with pytest.raises(FloatingPointError, match=r"non-finite loss at update 0 .*NaN/inf rewards"):
+        trainer.update(batch)
+    for p, p0 in zip(trainer.loss.parameters(), before, strict=True):
+        assert torch.equal(p, p0)  # no step was taken: the weights are still the last good ones
+    assert trainer.state.updates == 0
+
+
+def test_vertex_module_refuses_nan_states_and_out_of_box_actions():
+    spec = Bounded(-torch.ones(2), torch.ones(2))
+    adv = VertexAdversaryModule(make_critic(3, 2), spec, 0.1)
+    from tensordict import TensorDict
+
+    td = TensorDict({"observation": torch.randn(4, 3), "action": spec.rand((4,))}, [4])
+    adv(td.clone())
+    bad = td.clone()
+    bad["observation"][1, 0] = float("nan")
+    with pytest.raises(ValueError, match="non-finite input"):
+        adv(bad)
+    bad = td.clone()
+    bad["action"][2] = torch.tensor([1.5, 0.0])
+    with pytest.raises(ValueError, match=r"outside the action box \(by up to 0.5"):
+        adv(bad)
+
+
+def test_sign_search_on_a_lazy_critic_or_one_that_ignores_the_action():
+    from tensordict import TensorDict
+    from tensordict.nn import TensorDictModule
+    from torchrl.modules import MLP, ValueOperator
+
+    spec = Bounded(-torch.ones(2), torch.ones(2))
+    td = TensorDict({"observation": torch.randn(4, 3), "action": spec.rand((4,))}, [4])
+    lazy = ValueOperator(MLP(out_features=1, num_cells=[8]), in_keys=["observation", "action"])
+    with pytest.raises(ValueError, match="uninitialised \\(lazy\\) layers"):
+        VertexAdversaryModule(lazy, spec, 0.1, "sign", value_key="state_action_value")(td.clone())
+    blind = TensorDictModule(
+        lambda obs, act: obs.sum(-1, keepdim=True), ["observation", "action"], ["state_action_value"]
+    )
+    with pytest.raises(ValueError, match="does not depend on 'action'"):
+        VertexAdversaryModule(blind, spec, 0.1, "sign")(td.clone())
+
+
+def test_mix_actions_checks_a_tensor_alpha():
+    a, b = torch.zeros(3), torch.ones(3)
+    torch.testing.assert_close(mix_actions(a, b, torch.tensor(0.25)), torch.full((3,), 0.25))
+    with pytest.raises(ValueError, match="outside \\[0, 1\\]"):
+        mix_actions(a, b, torch.tensor(2.0))
+
+
+def test_env_name_cannot_put_a_run_folder_outside_outputs(tmp_path):
+    cwd = tmp_path / "work"
+    cwd.mkdir()
+    env = {**os.environ, "WANDB_MODE": "disabled"}
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "run.py"), "env.name=../../../escaped", "logger=none"],
+        cwd=cwd, env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode != 0
+    assert "is not a gymnasium id" in proc.stdout + proc.stderr
+    assert not any(p.name == "escaped" for p in tmp_path.rglob("*"))  # nothing was created
+
+
+def _tiny_hopper(frames: int = 1500, **train_kw) -> list[str]:
+    return [*tiny_run(frames=frames, random_frames=300, eval_every=500, eval_episodes=1, log_every=250,
+                      **train_kw), "logger=csv", "algo=ear_ddpg"]  # fmt: skip
+
+
+def test_a_kill_between_the_final_checkpoint_and_result_json_finishes_idempotently(tmp_path):
+    cfg = compose_config(_tiny_hopper(checkpoint_every=500))
+    first = train(cfg, tmp_path)
+    rows = _rows(tmp_path)
+    checkpoints = sorted(p.name for p in (tmp_path / "checkpoints").glob("checkpoint-*"))
+    (tmp_path / "result.json").unlink()  # as if killed right after the final checkpoint
+    second = train(cfg, tmp_path)
+    assert _rows(tmp_path) == rows  # no second final evaluation, no duplicated rows
+    assert sorted(p.name for p in (tmp_path / "checkpoints").glob("checkpoint-*")) == checkpoints  # no -r1
+    assert second["final_eval_return"] == first["final_eval_return"]
+    assert second["final_q_bias"] == first["final_q_bias"]
+    assert json.loads((tmp_path / "result.json").read_text())["status"] == "complete"
+
+
+def _train_in_child(overrides: list[str], run_dir: str) -> None:
+    import warnings
+
+    warnings.simplefilter("ignore")
+    sys.stdout = sys.stderr = open(os.devnull, "w")
+    train(compose_config(overrides), run_dir)
+
+
+@pytest.mark.slow
+def test_kill_anywhere_soak_ends_complete_with_exact_metric_rows(tmp_path):
+    """>= 20 SIGKILLs at random moments (checkpoint writes included) of one short run, then it finishes.
+
+    Children are forked from this process, which has imported torch already, so a restart costs a
+    fraction of a second and the kills land all over the run, not in interpreter start-up.
+    """
+    overrides = _tiny_hopper(frames=6000, checkpoint_every=250)
+    reference, soaked = tmp_path / "reference", tmp_path / "soaked"
+    train(compose_config(overrides), reference)
+    ctx = mp.get_context("fork")
+    rng = random.Random(0)
+    kills = 0
+    started = time.monotonic()
+    while kills < 20 and time.monotonic() - started < 600:
+        child = ctx.Process(target=_train_in_child, args=(overrides, str(soaked)))
+        child.start()
+        child.join(rng.uniform(0.05, 2.0))
+        if child.is_alive():
+            os.kill(child.pid, signal.SIGKILL)
+            child.join()
+            kills += 1
+        elif (soaked / "result.json").exists():
+            break
+    assert kills >= 20, f"only {kills} kills landed before the run finished"
+    result = train(compose_config(overrides), soaked)  # the last, uninterrupted attempt
+    assert result["status"] == "complete" and result["frames"] == 6000
+    rows = _rows(soaked)
+    assert not [k for k, n in Counter(rows).items() if n > 1]  # no duplicated (step, key)
+    assert set(rows) == set(_rows(reference))  # the same rows as a run never killed
