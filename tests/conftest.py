@@ -29,11 +29,13 @@ def make_critic(
 
 
 def make_actor(n_obs: int, spec: Bounded, out_key="action", cells=(32,)):
+    # safe=True projects onto the box: the vertex search refuses protagonist actions outside it
     return Actor(
         MLP(in_features=n_obs, out_features=spec.shape[-1], num_cells=list(cells)),
         spec=spec,
         in_keys=["observation"],
         out_keys=[out_key],
+        safe=True,
     )
 
 

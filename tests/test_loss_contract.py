@@ -42,7 +42,7 @@ class _Critic(nn.Module):
 
 
 def mock_actor(out_key: str = "action") -> Actor:
-    return Actor(nn.Linear(OBS, ACT), spec=SPEC, in_keys=["observation"], out_keys=[out_key])
+    return Actor(nn.Linear(OBS, ACT), spec=SPEC, in_keys=["observation"], out_keys=[out_key], safe=True)
 
 
 def mock_critic(action_key: str = "action", out_key: str = "state_action_value") -> ValueOperator:

@@ -290,7 +290,7 @@ def renamed_batch(data):
 def keyed_losses(kind):
     """The same networks behind a default-keys loss and a loss on ``RENAMED`` keys."""
     actor, critic, adversary = nets()
-    actor_r = type(actor)(actor.module, spec=SPEC, in_keys=["observation"], out_keys=["act"])
+    actor_r = type(actor)(actor.module, spec=SPEC, in_keys=["observation"], out_keys=["act"], safe=True)
     critic_r = type(critic)(critic.module, in_keys=["observation", "act"], out_keys=["q"])
     if kind == "ear":
         adv = VertexAdversaryModule(critic, SPEC, 0.3)
@@ -299,7 +299,9 @@ def keyed_losses(kind):
         )
     else:
         adv = adversary
-        adv_r = type(adversary)(adversary.module, spec=SPEC, in_keys=["observation"], out_keys=["adv"])
+        adv_r = type(adversary)(
+            adversary.module, spec=SPEC, in_keys=["observation"], out_keys=["adv"], safe=True
+        )
     default = RobustDDPGLoss(actor, critic, adversary=adv, alpha=0.3, delay_actor=True)
     renamed = RobustDDPGLoss(actor_r, critic_r, adversary=adv_r, alpha=0.3, delay_actor=True)
     renamed.set_keys(**RENAMED)

@@ -85,7 +85,7 @@ class RobustDDPGLoss(AlphaReader, DDPGLoss):
         >>> from torchrl_robust import RobustDDPGLoss, VertexAdversaryModule
         >>> n_obs, n_act = 4, 2
         >>> spec = Bounded(-torch.ones(n_act), torch.ones(n_act))
-        >>> actor = Actor(MLP(in_features=n_obs, out_features=n_act, num_cells=[16]), spec=spec)
+        >>> actor = Actor(MLP(in_features=n_obs, out_features=n_act, num_cells=[16]), spec=spec, safe=True)
         >>> critic = ValueOperator(MLP(in_features=n_obs + n_act, out_features=1, num_cells=[16]),
         ...     in_keys=["observation", "action"], out_keys=["state_action_value"])
         >>> loss = RobustDDPGLoss(actor, critic, adversary=VertexAdversaryModule(critic, spec, alpha=0.1),
