@@ -1,4 +1,4 @@
-"""torchrl_robust: action-robust RL (NR-MDP, AR-DDPG, EAR-DDPG) as native TorchRL components."""
+"""torchrl_robust: action-robust RL (NR-MDP, AR-DDPG, EAR-DDPG and their TD3 versions) as native TorchRL components."""
 
 from torchrl_robust.envs import ActionMixTransform, MujocoPerturbation, set_mujoco_scales
 from torchrl_robust.modules import (
@@ -8,17 +8,19 @@ from torchrl_robust.modules import (
     check_alpha,
     mix_actions,
 )
-from torchrl_robust.objectives import ARDDPGAdversaryLoss, RobustDDPGLoss
+from torchrl_robust.objectives import ARDDPGAdversaryLoss, ARTD3AdversaryLoss, RobustDDPGLoss, RobustTD3Loss
 
 __version__ = "0.1.0"
 
 __all__ = [
     "SEARCH_STRATEGIES",
     "ARDDPGAdversaryLoss",
+    "ARTD3AdversaryLoss",
     "ActionMixTransform",
     "AlphaSchedule",
     "MujocoPerturbation",
     "RobustDDPGLoss",
+    "RobustTD3Loss",
     "VertexAdversaryModule",
     "check_alpha",
     "mix_actions",

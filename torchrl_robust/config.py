@@ -34,12 +34,14 @@ __all__ = [
     "ALGO_CONFIGS",
     "PERTURBATION_KINDS",
     "ARDDPGConfig",
+    "ARTD3Config",
     "Activation",
     "AlgoConfig",
     "Config",
     "DDPGConfig",
     "Device",
     "EARDDPGConfig",
+    "EARTD3Config",
     "EnvConfig",
     "ExplorationConfig",
     "GridConfig",
@@ -51,6 +53,7 @@ __all__ = [
     "RobustAlgoConfig",
     "Schedule",
     "Search",
+    "TD3Config",
     "TrainConfig",
     "compose_config",
     "config_differences",
@@ -198,8 +201,45 @@ class EARDDPGConfig(RobustAlgoConfig):
     max_vertices: int = 4096
 
 
+@dataclass
+class TD3Config(AlgoConfig):
+    """TD3 (Fujimoto et al., ICML 2018): twin critics, clipped double-Q, target smoothing, delayed actor.
+
+    Trains at α = 0 like DDPG. ``policy_noise`` and ``noise_clip`` are in action-box
+    units: the loss gets ``value · (high - low) / 2`` per dimension, so on a ``[-1, 1]``
+    box they are TD3's 0.2 and 0.5, and on ``[-m, m]`` Fujimoto's ``value · max_action``.
+
+    Attributes:
+        policy_delay: critic steps per actor step; the target networks are soft-updated
+            on the actor's steps only (TorchRL's sota TD3, Fujimoto's code).
+        policy_noise: std of the target policy smoothing noise, in half-widths of the box.
+        noise_clip: clip of that noise, in half-widths of the box.
+    """
+
+    name: str = "td3"
+    policy_delay: int = 2
+    policy_noise: float = 0.2
+    noise_clip: float = 0.5
+
+
+@dataclass
+class ARTD3Config(ARDDPGConfig, TD3Config):
+    """AR-TD3: AR-DDPG's learned adversary (ratio, schedule, α curriculum) on TD3's twin critics."""
+
+    name: str = "ar_td3"
+
+
+@dataclass
+class EARTD3Config(EARDDPGConfig, TD3Config):
+    """EAR-TD3: EAR-DDPG's vertex adversary (search, max_vertices, α curriculum) on TD3's twin critics."""
+
+    name: str = "ear_td3"
+
+
 # name -> schema; the ``algo`` config group's ``<name>_schema`` nodes
-ALGO_CONFIGS: dict[str, type[AlgoConfig]] = {c.name: c for c in (DDPGConfig, ARDDPGConfig, EARDDPGConfig)}
+ALGO_CONFIGS: dict[str, type[AlgoConfig]] = {
+    c.name: c for c in (DDPGConfig, ARDDPGConfig, EARDDPGConfig, TD3Config, ARTD3Config, EARTD3Config)
+}
 # fields every algorithm's config carried before the per-algorithm schemas (checkpoints
 # and records written before then): dropped where the algorithm has no such field
 _LEGACY_ALGO_FIELDS = (
@@ -708,6 +748,14 @@ def validate_config(cfg: Config) -> None:
         raise ValueError(f"env.reward_scale={cfg.env.reward_scale} must be positive (1.0 = unscaled).")
     if cfg.env.max_episode_steps is not None and cfg.env.max_episode_steps < 1:
         raise ValueError(f"env.max_episode_steps={cfg.env.max_episode_steps} must be >= 1 (or null).")
+    if isinstance(algo, TD3Config):
+        if algo.policy_delay < 1:
+            raise ValueError(
+                f"algo.policy_delay={algo.policy_delay} must be >= 1 (critic steps per actor step; TD3: 2)."
+            )
+        for key in ("policy_noise", "noise_clip"):
+            if getattr(algo, key) < 0:
+                raise ValueError(f"algo.{key}={getattr(algo, key)} must be >= 0 (in half-widths of the box).")
     if isinstance(algo, EARDDPGConfig) and algo.max_vertices < 1:
         raise ValueError(f"algo.max_vertices={algo.max_vertices} must be >= 1.")
     if (

@@ -1,4 +1,4 @@
-"""Algorithms as objects: DDPG, AR-DDPG and EAR-DDPG, selected by the ``algo`` config group."""
+"""Algorithms as objects: DDPG, AR-DDPG, EAR-DDPG and TD3, AR-TD3, EAR-TD3, selected by the ``algo`` config group."""
 
 from torchrl_robust.algorithms.ar_ddpg import ARDDPG
 from torchrl_robust.algorithms.base import (
@@ -13,14 +13,19 @@ from torchrl_robust.algorithms.base import (
 from torchrl_robust.algorithms.ddpg import DDPG
 from torchrl_robust.algorithms.ear_ddpg import EARDDPG
 from torchrl_robust.algorithms.schedule import UpdateSchedule
+from torchrl_robust.algorithms.td3 import ARTD3, EARTD3, TD3, DelayedUpdateSchedule
 
 __all__ = [
     "ALGORITHMS",
     "ARDDPG",
+    "ARTD3",
     "DDPG",
     "EARDDPG",
+    "EARTD3",
+    "TD3",
     "RUN_INFO_KEYS",
     "Algorithm",
+    "DelayedUpdateSchedule",
     "RobustAlgorithm",
     "UpdateSchedule",
     "algorithm_class",

@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from typing import Any, ClassVar
 
 from tensordict.nn import TensorDictModuleBase
+from torch import nn
 from torchrl.data import Bounded
 from torchrl.objectives import LossModule
 
@@ -108,6 +109,10 @@ class Algorithm:
     def update_schedule(self) -> UpdateSchedule:
         """Which players take a gradient step at each update (the critic always does)."""
         return UpdateSchedule(has_adversary=False)
+
+    def critic_parameters(self, critic: TensorDictModuleBase, loss: LossModule | None) -> list[nn.Parameter]:
+        """What the critic's optimiser steps: the critic module's parameters (the loss trains those)."""
+        return list(critic.parameters())
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.cfg})"

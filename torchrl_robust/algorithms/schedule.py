@@ -42,3 +42,7 @@ class UpdateSchedule:
             adversary = step % (self.update_ratio + 1) == 0
             return not adversary, adversary
         return True, step % self.update_ratio == 0
+
+    def update_targets(self, step: int) -> bool:
+        """Whether the target networks are soft-updated after gradient step ``step`` (here: always)."""
+        return True

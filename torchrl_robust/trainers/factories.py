@@ -257,14 +257,19 @@ def make_replay_buffer(cfg: Config) -> TensorDictReplayBuffer:
 
 
 def make_optimisers(
-    cfg: Config, agent: Agent, algorithm: Algorithm | None = None
+    cfg: Config, agent: Agent, algorithm: Algorithm | None = None, *, loss: LossModule | None = None
 ) -> dict[str, torch.optim.Optimizer]:
-    """Adam per network (critic with its weight decay; the adversary network where one is learned)."""
+    """Adam per network (critic with its weight decay; the adversary network where one is learned).
+
+    The critic's parameters are ``algorithm.critic_parameters(agent.critic, loss)``: the
+    module's own for DDPG-style losses, the loss's twin critics for TD3 (pass ``loss``).
+    """
     algorithm = algorithm or make_algorithm(cfg.algo)
+    critic_params = algorithm.critic_parameters(agent.critic, loss)
     opts = {
         "actor": torch.optim.Adam(agent.actor.parameters(), lr=cfg.optim.actor_lr),
         "critic": torch.optim.Adam(
-            agent.critic.parameters(), lr=cfg.optim.critic_lr, weight_decay=cfg.optim.critic_weight_decay
+            critic_params, lr=cfg.optim.critic_lr, weight_decay=cfg.optim.critic_weight_decay
         ),
     }
     if algorithm.learned_adversary:

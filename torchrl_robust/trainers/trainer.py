@@ -146,7 +146,7 @@ class Trainer:
         self.agent = make_agent(cfg, self.env, self.device, algorithm=self.algorithm, alpha=self.alpha)
         self.loss, self.adversary_loss = make_losses(cfg, self.agent, self.alpha, self.algorithm)
         self.target_updater = SoftUpdate(self.loss, tau=cfg.optim.tau)
-        self.optimisers = make_optimisers(cfg, self.agent, self.algorithm)
+        self.optimisers = make_optimisers(cfg, self.agent, self.algorithm, loss=self.loss)
         self.buffer = make_replay_buffer(cfg)
         self.schedule = self.algorithm.update_schedule()
         self.checkpoints = CheckpointManager(run_dir / "checkpoints")
@@ -227,7 +227,8 @@ class Trainer:
         """One gradient step: critic always, players as the schedule says."""
         if self.cfg.env.reward_scale != 1.0:
             sample.set(("next", "reward"), sample.get(("next", "reward")) * self.cfg.env.reward_scale)
-        update_actor, update_adversary = self.schedule.players(self.state.updates)
+        step = self.state.updates
+        update_actor, update_adversary = self.schedule.players(step)
         for opt in self.optimisers.values():
             opt.zero_grad(set_to_none=True)
         total, out = self._compute_losses(sample, update_actor, update_adversary)
@@ -240,7 +241,8 @@ class Trainer:
         if update_adversary:
             self.optimisers["adversary"].step()
             self.state.adversary_updates += 1
-        self.target_updater.step()
+        if self.schedule.update_targets(step):  # TD3: on the delayed actor steps only
+            self.target_updater.step()
         self.state.updates += 1
         return out
 

@@ -1,0 +1,549 @@
+"""TD3 in the NR-MDP: the protagonist-and-twin-critic loss of AR-TD3 and EAR-TD3, and AR-TD3's adversary loss."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase, TensorDictParams
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from tensordict.utils import NestedKey, unravel_key
+from torchrl.data import Bounded, Composite, TensorSpec
+from torchrl.envs.utils import step_mdp
+from torchrl.objectives import TD3Loss
+from torchrl.objectives.utils import _cache_values, _vmap_func, distance_loss
+
+from torchrl_robust._specs import bounded_action_spec
+from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule, as_alpha_schedule
+from torchrl_robust.modules.mixing import mix_actions
+from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
+from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss
+from torchrl_robust.objectives.robust_ddpg import RobustDDPGLoss
+
+__all__ = ["ARTD3AdversaryLoss", "RobustTD3Loss", "action_spec_of"]
+
+
+def action_spec_of(actor: TensorDictModuleBase, action_key: NestedKey = "action") -> Bounded:
+    """The ``Bounded`` box of ``action_key`` declared by ``actor`` (an ``Actor``'s or ``TanhModule``'s spec).
+
+    Raises:
+        ValueError: no submodule of ``actor`` declares a spec for ``action_key``.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.data import Bounded
+        >>> from torchrl_robust.config import NetworkConfig
+        >>> from torchrl_robust.modules.networks import make_actor
+        >>> actor = make_actor(Bounded(-2 * torch.ones(3), 2 * torch.ones(3)), NetworkConfig(actor_cells=[8]))
+        >>> action_spec_of(actor).space.high.tolist()
+        [2.0, 2.0, 2.0]
+    """
+    key = unravel_key(action_key)
+    for module in actor.modules():
+        spec = getattr(module, "spec", None)
+        if isinstance(spec, Composite) and key in spec.keys(True, True):
+            return bounded_action_spec(spec, key)
+        out_keys = [unravel_key(k) for k in getattr(module, "out_keys", [])]
+        if isinstance(spec, Bounded) and key in out_keys:
+            return bounded_action_spec(spec, key)
+    raise ValueError(
+        f"{type(actor).__name__} declares no spec for {action_key!r} (no Actor / TanhModule with a "
+        "Bounded spec inside it): pass action_spec= (e.g. env.full_action_spec_unbatched['action']) "
+        "or bounds=(low, high)."
+    )
+
+
+class _MinOfCritics(TensorDictModuleBase):
+    """``min_i Q_i(s, a)`` over the twin critics, with the stacked parameters the loss loads.
+
+    The loss's target vertex search runs a :class:`VertexAdversaryModule` on this
+    module, so the search (exhaustive/sign/auto, chunking, tie-breaking) is the
+    package's one implementation, on the clipped double-Q value.
+    """
+
+    def __init__(self, critic: TensorDictModuleBase, num_critics: int, value_key: NestedKey, **vmap_kwargs):
+        super().__init__()
+        # registered so that the search's memory estimate reads the critic's layer widths
+        self.critic = critic
+        self.in_keys = list(critic.in_keys)
+        self.out_keys = [value_key]
+        self.value_key = value_key
+        self.num_critics = num_critics
+        self.__dict__["_vmap"] = _vmap_func(critic, **vmap_kwargs)
+        self.__dict__["params"] = None
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.params is None:
+            raise RuntimeError("_MinOfCritics runs inside RobustTD3Loss only, which loads the critics' params.")
+        td = tensordict.select(*self.in_keys).expand(self.num_critics, *tensordict.batch_size)
+        q = self._vmap(td, self.params).get(self.value_key)
+        tensordict.set(self.value_key, q.min(0).values)
+        return tensordict
+
+
+class RobustTD3Loss(AlphaReader, TD3Loss):
+    """TD3's twin-critic actor and critic losses in the NR-MDP, against a vertex or a learned adversary.
+
+    With ``ā`` the adversary's action and ``mix(a, ā) = (1-α)·a + α·ā``:
+
+    - value loss: each critic ``Q_i`` is trained on the action the env executed
+      (:meth:`executed_action`, shared with :class:`~torchrl_robust.RobustDDPGLoss`) towards
+      ``r + γ·(1 - terminated)·min_i Q_i'(s', mix(ã', ā'))`` (clipped double-Q), where
+      ``ã' = clamp(π'(s') + clamp(ε, -c, c), low, high)``, ``ε ~ N(0, σ²)`` is TD3's
+      target policy smoothing. The noise goes on the **protagonist's** target action
+      before mixing, so the adversary answers the smoothed action (the executed action's
+      smoothing noise is then ``(1-α)·ε``). ``ā'`` is the target adversary network's
+      action (AR-TD3), or, for a vertex adversary (EAR-TD3), the vertex minimising
+      ``min_i Q_i'(s', mix(ã', v))``: the search runs on the same clipped double-Q
+      value as the TD target, so its value at the chosen vertex *is* the target's next
+      value, with no extra critic call.
+    - actor loss: ``-Q_1(s, mix(π(s), ā(s)))`` with ``ā`` held fixed, as TD3 uses Q1
+      only; a vertex adversary searches ``argmin_v Q_1(s, mix(π(s), v))`` with Q1's
+      live parameters detached (Danskin: the gradient of ``min_v Q_1``).
+
+    Delayed actor and target updates are the caller's schedule (TorchRL's sota TD3:
+    the actor loss and ``SoftUpdate.step()`` every ``policy_delay`` critic steps; see
+    :class:`~torchrl_robust.algorithms.TD3`). With ``alpha=0`` and no adversary every
+    output and gradient equals :class:`~torchrl.objectives.TD3Loss`'s (same noise draw).
+
+    ``TD3Loss`` gives the critics fresh expanded parameters (``qvalue_network_params``,
+    leading dim ``num_qvalue_nets``), so the ``qvalue_network`` module's own parameters
+    are not the trained Q1. With ``tie_qvalue_network=True`` (default) the module's
+    parameters are re-pointed at Q1's storage: the module you passed (a collector's
+    vertex search, an evaluation attack, a checkpoint of ``critic.state_dict()``) then
+    always holds the trained Q1. Optimise ``qvalue_network_params`` (both critics), not
+    the module's parameters (they receive no gradient); build the loss on its final
+    device (a later ``loss.to(device)`` reallocates Q1 and breaks the tie).
+
+    Args:
+        actor_network: the protagonist policy, writing ``tensor_keys.action``.
+        qvalue_network: the critic (duplicated into ``num_qvalue_nets`` critics), or a
+            list of critics, as in :class:`~torchrl.objectives.TD3Loss`.
+
+    Keyword Args:
+        adversary: ``None`` (plain TD3, needs ``alpha=0``), a
+            :class:`~torchrl_robust.VertexAdversaryModule` built on ``qvalue_network``
+            (the first one, if a list; EAR-TD3), or an adversary actor writing
+            ``tensor_keys.adversary_action`` (AR-TD3: its target copy gives ``ā'``;
+            train it with :class:`ARTD3AdversaryLoss`).
+        alpha: the mixing coefficient, or the run's shared :class:`~torchrl_robust.AlphaSchedule`.
+            ``None``: the vertex adversary's schedule, or 0.1 with an adversary network, or 0.
+        delay_adversary: keep a target copy of the adversary network (default ``True``).
+        tie_qvalue_network: re-point ``qvalue_network``'s parameters at Q1's (see above).
+        action_spec, bounds: the action box, as in ``TD3Loss``; with neither, it is read
+            from the actor's spec (:func:`action_spec_of`).
+        policy_noise, noise_clip: the smoothing noise's std and clip, in action units as in
+            ``TD3Loss``; a tensor gives one value per action dimension (registered as a
+            buffer, so it follows the loss's device).
+        num_qvalue_nets, loss_function, delay_actor, delay_qvalue, gamma, priority_key,
+            separate_losses, reduction, deactivate_vmap, use_prioritized_weights: as in
+            :class:`~torchrl.objectives.TD3Loss`.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded
+        >>> from torchrl.modules import MLP, Actor, ValueOperator
+        >>> from torchrl_robust import RobustTD3Loss, VertexAdversaryModule
+        >>> n_obs, n_act = 4, 2
+        >>> spec = Bounded(-torch.ones(n_act), torch.ones(n_act))
+        >>> actor = Actor(MLP(in_features=n_obs, out_features=n_act, num_cells=[16]), spec=spec)
+        >>> critic = ValueOperator(MLP(in_features=n_obs + n_act, out_features=1, num_cells=[16]),
+        ...     in_keys=["observation", "action"], out_keys=["state_action_value"])
+        >>> loss = RobustTD3Loss(actor, critic, adversary=VertexAdversaryModule(critic, spec, alpha=0.1))
+        >>> loss.make_value_estimator(gamma=0.99)
+        >>> data = TensorDict({
+        ...     "observation": torch.randn(8, n_obs), "action": spec.rand((8,)),
+        ...     ("next", "executed_action"): spec.rand((8,)),
+        ...     ("next", "observation"): torch.randn(8, n_obs), ("next", "reward"): torch.randn(8, 1),
+        ...     ("next", "done"): torch.zeros(8, 1, dtype=torch.bool),
+        ...     ("next", "terminated"): torch.zeros(8, 1, dtype=torch.bool)}, [8])
+        >>> loss_value, meta = loss.loss_value(data)
+        >>> meta["pred_value"].shape  # one row per critic
+        torch.Size([2, 8])
+        >>> loss_actor, _ = loss.loss_actor(data)
+        >>> (loss_value + loss_actor).backward()
+        >>> torch.equal(critic.module[0].weight, loss.qvalue_network_params["module", "0", "weight"][0])
+        True
+    """
+
+    @dataclass
+    class _AcceptedKeys(TD3Loss._AcceptedKeys):
+        """Configurable keys, on top of :class:`~torchrl.objectives.TD3Loss`'s.
+
+        Attributes:
+            adversary_action (NestedKey): the adversary's action. Defaults to
+                ``"adversary_action"``.
+            executed_action (NestedKey): the action the env executed, as recorded by
+                :class:`~torchrl_robust.ActionMixTransform`. Defaults to
+                ``("next", "executed_action")``.
+        """
+
+        adversary_action: NestedKey = "adversary_action"
+        executed_action: NestedKey = ("next", "executed_action")
+
+    tensor_keys: _AcceptedKeys
+    default_keys = _AcceptedKeys
+
+    adversary_network: TensorDictModule
+    adversary_network_params: TensorDictParams
+    target_adversary_network_params: TensorDictParams
+
+    # the critics train on what the env executed: the DDPG loss's rule, not a copy of it
+    executed_action = RobustDDPGLoss.executed_action
+
+    def __init__(
+        self,
+        actor_network: TensorDictModule,
+        qvalue_network: TensorDictModule | list[TensorDictModule],
+        *,
+        adversary: TensorDictModuleBase | None = None,
+        alpha: float | AlphaSchedule | None = None,
+        delay_adversary: bool = True,
+        tie_qvalue_network: bool = True,
+        action_spec: TensorSpec | None = None,
+        bounds: tuple[float] | None = None,
+        num_qvalue_nets: int = 2,
+        policy_noise: float | torch.Tensor = 0.2,
+        noise_clip: float | torch.Tensor = 0.5,
+        loss_function: str = "smooth_l1",
+        delay_actor: bool = True,
+        delay_qvalue: bool = True,
+        gamma: float | None = None,
+        priority_key: str | None = None,
+        separate_losses: bool = False,
+        reduction: str | None = None,
+        deactivate_vmap: bool = False,
+        use_prioritized_weights: str | bool = "auto",
+    ) -> None:
+        for name, value in (("policy_noise", policy_noise), ("noise_clip", noise_clip)):
+            if bool((torch.as_tensor(value) < 0).any()):
+                raise ValueError(f"{name}={value} must be >= 0 (a std / a clip range in action units).")
+        if action_spec is None and bounds is None:
+            action_spec = (
+                Bounded(low=adversary.low, high=adversary.high)
+                if isinstance(adversary, VertexAdversaryModule)
+                else action_spec_of(actor_network)
+            )
+        super().__init__(
+            actor_network,
+            qvalue_network,
+            action_spec=action_spec,
+            bounds=bounds,
+            num_qvalue_nets=num_qvalue_nets,
+            policy_noise=policy_noise,
+            noise_clip=noise_clip,
+            loss_function=loss_function,
+            delay_actor=delay_actor,
+            delay_qvalue=delay_qvalue,
+            gamma=gamma,
+            priority_key=priority_key,
+            separate_losses=separate_losses,
+            reduction=reduction,
+            deactivate_vmap=deactivate_vmap,
+            use_prioritized_weights=use_prioritized_weights,
+        )
+        for name, value in (("policy_noise", policy_noise), ("noise_clip", noise_clip)):
+            if isinstance(value, torch.Tensor):  # a buffer, so that it moves with the loss
+                delattr(self, name)
+                self.register_buffer(name, value.detach().clone().to(self.max_action))
+        self.delay_adversary = delay_adversary
+        # Kept out of the registered submodules (as the DDPG loss does): the vertex module
+        # holds the critic, whose parameters live in qvalue_network_params.
+        self.__dict__["vertex_adversary"] = None
+        self.__dict__["_target_vertex_search"] = None
+        if isinstance(adversary, VertexAdversaryModule):
+            if adversary.critic is not self.qvalue_network:
+                raise ValueError(
+                    "the VertexAdversaryModule must be built on the same critic object as "
+                    "qvalue_network (the first one, if a list), so that the loss can load Q1's and "
+                    "the target critics' parameters into it: VertexAdversaryModule(critic, spec, ...)."
+                )
+            self.__dict__["vertex_adversary"] = adversary
+        elif adversary is not None:
+            self.convert_to_functional(adversary, "adversary_network", create_target_params=delay_adversary)
+        elif alpha is not None and float(alpha) != 0:
+            raise ValueError(
+                f"RobustTD3Loss(alpha={alpha}) got no adversary: pass adversary= (a "
+                "VertexAdversaryModule or an adversary actor), or alpha=0 for plain TD3."
+            )
+        vertex = self.vertex_adversary
+        if isinstance(alpha, AlphaSchedule):
+            self.alpha_schedule = alpha
+        elif vertex is not None:
+            self.alpha_schedule = vertex.alpha_schedule
+            if alpha is not None:
+                self.alpha = alpha  # the shared owner's value
+        else:
+            self.alpha_schedule = as_alpha_schedule(
+                0.0 if adversary is None else 0.1 if alpha is None else alpha
+            )
+        if vertex is not None:
+            vertex.alpha = self.alpha_schedule  # the search mixes with the loss's α, always
+            self.__dict__["_target_vertex_search"] = self._make_target_search(vertex)
+        if tie_qvalue_network:
+            self._tie_qvalue_network()
+
+    def _make_target_search(self, vertex: VertexAdversaryModule) -> VertexAdversaryModule:
+        """The user's search settings, on ``min_i Q_i'`` (the TD target's clipped double-Q)."""
+        twin_min = _MinOfCritics(
+            self.qvalue_network,
+            self.num_qvalue_nets,
+            vertex.value_key,
+            randomness=self.vmap_randomness,
+            pseudo_vmap=self.deactivate_vmap,
+        )
+        return VertexAdversaryModule(
+            twin_min,
+            Bounded(low=vertex.low.clone(), high=vertex.high.clone()),
+            alpha=self.alpha_schedule,
+            search=vertex.search,
+            action_key=vertex.action_key,
+            adversary_action_key=vertex.adversary_action_key,
+            value_key=vertex.value_key,
+            max_vertices=vertex.max_vertices,
+            auto_max_vertices=vertex.auto_max_vertices,
+            # one (state, vertex) pair runs every critic: the same memory budget in all
+            max_memory_mb=vertex.max_memory_mb / self.num_qvalue_nets,
+            # the shortcuts factor one MLP's first layer; a min of critics is not one MLP
+            factored=False,
+            low_rank=False,
+            screen=vertex.screen,
+            screen_top_k=vertex.screen_top_k,
+        )
+
+    def _tie_qvalue_network(self) -> None:
+        """Makes ``qvalue_network``'s own parameters and buffers views of Q1's storage."""
+        q1 = self.qvalue_network_params.data[0]
+        for key, tensor in TensorDict.from_module(self.qvalue_network).items(True, True):
+            if key not in q1.keys(True, True):
+                continue
+            if tensor.shape != q1.get(key).shape:
+                raise RuntimeError(f"cannot tie {key}: {tuple(tensor.shape)} vs {tuple(q1.get(key).shape)}")
+            tensor.data = q1.get(key)
+
+    # ------------------------------------------------------------------ config
+    @property
+    def has_adversary_network(self) -> bool:
+        """Whether the adversary is a learned network (AR-TD3)."""
+        return "adversary_network_params" in self._modules
+
+    def _set_in_keys(self):
+        super()._set_in_keys()
+        keys = set(self._in_keys)
+        if self.has_adversary_network:
+            keys |= set(self.adversary_network.in_keys)
+            keys |= {unravel_key(("next", k)) for k in self.adversary_network.in_keys}
+        self._in_keys = sorted(keys, key=str)
+
+    def _observation_keys(self) -> list[NestedKey]:
+        """What the actor, the critics and the adversary network read (actions excepted)."""
+        keys = [*self.actor_network.in_keys, *self.qvalue_network.in_keys]
+        if self.has_adversary_network:
+            keys += list(self.adversary_network.in_keys)
+        actions = {unravel_key(self.tensor_keys.action), unravel_key(self.tensor_keys.adversary_action)}
+        return list(dict.fromkeys(k for k in keys if unravel_key(k) not in actions))
+
+    @property
+    @_cache_values
+    def _cached_detached_adversary_params(self):
+        return self.adversary_network_params.detach()
+
+    @property
+    @_cache_values
+    def _cached_detached_q1_params(self):
+        # views of the live Q1: optimiser steps show through, no gradient reaches it
+        return self.qvalue_network_params.detach()[0]
+
+    # ------------------------------------------------------------------ pieces
+    def worst_vertex(self, tensordict: TensorDictBase, *, target: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """The vertex adversary's answer to the action in ``tensordict`` and the value there.
+
+        ``target=False``: ``argmin_v Q_1(s, mix(a, v))`` with Q1's live parameters detached
+        (the actor loss's). ``target=True``: ``argmin_v min_i Q_i'(s, mix(a, v))`` on the
+        target critics (the TD target's); the value is then the target's next value.
+        Never carries gradients.
+        """
+        vertex = self.vertex_adversary
+        if vertex is None:
+            raise RuntimeError("worst_vertex needs a VertexAdversaryModule adversary (EAR-TD3).")
+        with torch.no_grad():
+            if not target:
+                params = self._cached_detached_q1_params
+                with params.to_module(self.qvalue_network, preserve_module_state=False):
+                    return vertex.worst_vertex(tensordict)
+            search = self._target_vertex_search
+            search.search = vertex.search  # follows a change of the user's module
+            search.critic.params = self.target_qvalue_network_params
+            try:
+                return search.worst_vertex(tensordict)
+            finally:
+                search.critic.params = None
+
+    def adversary_action(self, tensordict: TensorDictBase, *, target: bool = False) -> torch.Tensor:
+        """The adversary's action at the protagonist action already in ``tensordict`` (no gradient).
+
+        A vertex adversary: :meth:`worst_vertex`. An adversary network: its target
+        (``target=True``) or live parameters, detached. No adversary: the action itself.
+        """
+        if self.vertex_adversary is not None:
+            return self.worst_vertex(tensordict, target=target)[0]
+        if self.has_adversary_network:
+            params = self.target_adversary_network_params if target else self._cached_detached_adversary_params
+            with torch.no_grad(), params.to_module(self.adversary_network, preserve_module_state=False):
+                td = tensordict.select(*self.adversary_network.in_keys, strict=False)
+                return self.adversary_network(td).get(self.tensor_keys.adversary_action)
+        return tensordict.get(self.tensor_keys.action).detach()
+
+    def _critics(self, td: TensorDictBase, params: TensorDictBase) -> torch.Tensor:
+        """Every critic's value, ``(num_qvalue_nets, *batch)``, with stacked ``params``."""
+        td = td.select(*self.qvalue_network.in_keys, strict=False).expand(self.num_qvalue_nets, *td.batch_size)
+        return self._vmap_qvalue_network00(td, params).get(self.tensor_keys.state_action_value).squeeze(-1)
+
+    def _clear_all_weakrefs(self, tensordict: TensorDictBase) -> None:
+        self._clear_weakrefs(
+            tensordict,
+            "actor_network_params",
+            "qvalue_network_params",
+            "target_actor_network_params",
+            "target_qvalue_network_params",
+        )
+
+    # ------------------------------------------------------------------ losses
+    def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        """Returns ``mean -Q_1(s, mix(π(s), ā(s)))`` with the adversary fixed, and metadata."""
+        weights = self._maybe_get_priority_weight(tensordict)
+        keys = self.tensor_keys
+        td = tensordict.select(*self._observation_keys(), strict=False)
+        with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+            td = self.actor_network(td)
+        if self._alpha > 0:
+            adversary = self.adversary_action(td)
+            td.set(keys.action, mix_actions(td.get(keys.action), adversary, self._alpha))
+        # all critics, as TD3Loss does (its metadata reports them), the loss on Q1 only
+        q = self._critics(td, self._cached_detach_qvalue_network_params)
+        metadata = {"state_action_value_actor": q.detach()}
+        loss_actor = self._reduce_loss(-q[0], tensordict=tensordict, weights=weights)
+        self._clear_all_weakrefs(tensordict)
+        return loss_actor, metadata
+
+    def value_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        """Returns the twin critics' summed TD loss on the executed action, and metadata."""
+        weights = self._maybe_get_priority_weight(tensordict)
+        keys = self.tensor_keys
+        tensordict = tensordict.clone(False)
+        # drawn first, shaped like the stored action, exactly as TD3Loss does: same RNG stream
+        act = tensordict.get(keys.action)
+        noise = (torch.randn_like(act) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
+        with torch.no_grad():
+            next_td = step_mdp(tensordict).select(*self._observation_keys(), strict=False)
+            with self.target_actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+                next_td = self.actor_network(next_td)
+            # smoothing on the protagonist's target action, before the mix: the adversary answers it
+            next_action = (next_td.get(keys.action) + noise).clamp(self.min_action, self.max_action)
+            next_td.set(keys.action, next_action)
+            if self._alpha > 0 and self.vertex_adversary is not None:
+                # the search evaluated min_i Q_i' at every vertex: no second critic call
+                next_value = self.worst_vertex(next_td, target=True)[1].squeeze(-1)
+            else:
+                if self._alpha > 0:
+                    next_adversary = self.adversary_action(next_td, target=True)
+                    next_td.set(keys.action, mix_actions(next_action, next_adversary, self._alpha))
+                next_value = self._critics(next_td, self.target_qvalue_network_params).min(0)[0]
+        tensordict.set(("next", keys.state_action_value), next_value.unsqueeze(-1))
+
+        qval_td = tensordict.select(*self.qvalue_network.in_keys, strict=False)
+        qval_td.set(keys.action, self.executed_action(tensordict).detach())
+        current_qvalue = self._critics(qval_td, self.qvalue_network_params)
+        target_value = self.value_estimator.value_estimate(tensordict).squeeze(-1)
+
+        td_error = (current_qvalue - target_value).pow(2)
+        loss_qval = distance_loss(
+            current_qvalue, target_value.expand_as(current_qvalue), loss_function=self.loss_function
+        ).sum(0)
+        metadata = {
+            "td_error": td_error,
+            "next_state_value": next_value.detach(),
+            "pred_value": current_qvalue.detach(),
+            "target_value": target_value.detach(),
+        }
+        loss_qval = self._reduce_loss(loss_qval, tensordict=tensordict, weights=weights)
+        self._clear_all_weakrefs(tensordict)
+        return loss_qval, metadata
+
+    # the names the trainer calls on every protagonist/critic loss
+    def loss_value(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        """:meth:`value_loss` (the trainer's name for the critic's loss)."""
+        return self.value_loss(tensordict)
+
+    def loss_actor(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        """:meth:`actor_loss` (the trainer's name for the protagonist's loss)."""
+        return self.actor_loss(tensordict)
+
+
+class ARTD3AdversaryLoss(ARDDPGAdversaryLoss):
+    """AR-TD3's adversary loss: minimises ``Q_1(s, mix(π(s), ā(s)))`` of the critic the TD3 loss trains.
+
+    ``TD3Loss`` trains fresh expanded critic parameters, not the ``qvalue_network``
+    module's own, so this loss reads Q1 from ``loss.qvalue_network_params`` (detached,
+    live) at every call, whether or not the module is tied to it. Only the adversary
+    receives gradients.
+
+    Args:
+        loss: the :class:`RobustTD3Loss` whose actor and Q1 the adversary plays against.
+        adversary_network: the adversary policy, writing ``tensor_keys.adversary_action``
+            (the one ``loss`` holds as its ``adversary``).
+
+    Keyword Args:
+        alpha: the mixing coefficient or schedule (default: ``loss.alpha_schedule``).
+        reduction: ``"mean"`` (default), ``"sum"`` or ``"none"``.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded
+        >>> from torchrl.modules import MLP, Actor, ValueOperator
+        >>> from torchrl_robust import ARTD3AdversaryLoss, RobustTD3Loss
+        >>> spec = Bounded(-torch.ones(2), torch.ones(2))
+        >>> actor = Actor(MLP(in_features=4, out_features=2, num_cells=[16]), spec=spec)
+        >>> adversary = Actor(MLP(in_features=4, out_features=2, num_cells=[16]), spec=spec,
+        ...     out_keys=["adversary_action"])
+        >>> critic = ValueOperator(MLP(in_features=6, out_features=1, num_cells=[16]),
+        ...     in_keys=["observation", "action"], out_keys=["state_action_value"])
+        >>> loss = RobustTD3Loss(actor, critic, adversary=adversary, alpha=0.1)
+        >>> adversary_loss = ARTD3AdversaryLoss(loss, adversary)
+        >>> adversary_loss.alpha_schedule is loss.alpha_schedule
+        True
+        >>> out = adversary_loss(TensorDict({"observation": torch.randn(8, 4)}, [8]))
+        >>> out["loss_adversary"].backward()
+        >>> all(p.grad is None for p in loss.qvalue_network_params.parameters())
+        True
+    """
+
+    def __init__(
+        self,
+        loss: RobustTD3Loss,
+        adversary_network: TensorDictModule,
+        *,
+        alpha: float | AlphaSchedule | None = None,
+        reduction: str | None = None,
+    ) -> None:
+        if not isinstance(loss, RobustTD3Loss):
+            raise TypeError(
+                f"ARTD3AdversaryLoss needs the RobustTD3Loss it plays against, got {type(loss).__name__}; "
+                "for a single critic use ARDDPGAdversaryLoss(actor, critic, adversary)."
+            )
+        super().__init__(
+            loss.actor_network,
+            loss.qvalue_network,
+            adversary_network,
+            alpha=loss.alpha_schedule if alpha is None else alpha,
+            reduction=reduction,
+        )
+        # not a submodule: the TD3 loss owns (and checkpoints) the critics
+        self.__dict__["td3_loss"] = loss
+
+    @property
+    def _cached_detached_value_params(self):
+        # Q1 as the TD3 loss trains it, not the qvalue_network module's own parameters
+        return self.td3_loss._cached_detached_q1_params
