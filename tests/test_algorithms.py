@@ -11,7 +11,7 @@ from torchrl.data import Bounded
 from torchrl_robust import VertexAdversaryModule
 from torchrl_robust.algorithms import ALGORITHMS, RUN_INFO_KEYS, label_of, make_algorithm
 from torchrl_robust.config import ALGO_CONFIGS, compose_config
-from torchrl_robust.objectives import ARDDPGAdversaryLoss, RobustDDPGLoss
+from torchrl_robust.objectives import ARDDPGAdversaryLoss, ARTD3AdversaryLoss, RobustDDPGLoss, RobustTD3Loss
 from torchrl_robust.trainers.factories import make_exploration_policy
 from torchrl_robust.trainers.trainer import Trainer
 
@@ -28,17 +28,20 @@ def test_every_schema_has_an_algorithm_and_a_config_file():
 
 
 @pytest.mark.parametrize(
-    ("overrides", "adversary", "adversary_loss", "label", "train_alpha"),
+    ("overrides", "adversary", "adversary_loss", "label", "train_alpha", "loss"),
     [
-        (["algo=ddpg"], type(None), type(None), "DDPG", 0.0),
-        (["algo=ar_ddpg_10"], torch.nn.Module, ARDDPGAdversaryLoss, "AR-DDPG (10:1)", 0.2),
+        (["algo=ddpg"], type(None), type(None), "DDPG", 0.0, RobustDDPGLoss),
+        (["algo=ar_ddpg_10"], torch.nn.Module, ARDDPGAdversaryLoss, "AR-DDPG (10:1)", 0.2, RobustDDPGLoss),
         (["algo=ar_ddpg", "algo.schedule=alternate"], torch.nn.Module, ARDDPGAdversaryLoss,
-         "AR-DDPG (1:1, alternate)", 0.2),
-        (["algo=ear_ddpg"], VertexAdversaryModule, type(None), "EAR-DDPG", 0.2),
+         "AR-DDPG (1:1, alternate)", 0.2, RobustDDPGLoss),
+        (["algo=ear_ddpg"], VertexAdversaryModule, type(None), "EAR-DDPG", 0.2, RobustDDPGLoss),
+        (["algo=td3"], type(None), type(None), "TD3", 0.0, RobustTD3Loss),
+        (["algo=ar_td3"], torch.nn.Module, ARTD3AdversaryLoss, "AR-TD3 (1:1)", 0.2, RobustTD3Loss),
+        (["algo=ear_td3"], VertexAdversaryModule, type(None), "EAR-TD3", 0.2, RobustTD3Loss),
     ],
 )  # fmt: skip
 def test_trainer_builds_what_the_algorithm_says(
-    tmp_path, overrides, adversary, adversary_loss, label, train_alpha
+    tmp_path, overrides, adversary, adversary_loss, label, train_alpha, loss
 ):
     cfg = compose_config([*TINY, "alpha=0.2", *overrides])
     trainer = Trainer(cfg, tmp_path)
@@ -46,7 +49,7 @@ def test_trainer_builds_what_the_algorithm_says(
     assert algo.label == label == label_of({"algo": cfg.algo.name, **algo.run_info()})
     assert isinstance(trainer.agent.adversary, adversary)
     assert isinstance(trainer.adversary_loss, adversary_loss)
-    assert isinstance(trainer.loss, RobustDDPGLoss)
+    assert isinstance(trainer.loss, loss)
     assert ("adversary" in trainer.optimisers) == algo.learned_adversary
     assert trainer.alpha.value == trainer.loss.alpha == train_alpha
     # the test-time attack exists for every algorithm, at the configured α (DDPG included)

@@ -1,4 +1,4 @@
-"""torchrl_robust: action-robust RL (NR-MDP, AR-DDPG, EAR-DDPG and their TD3 versions) as native TorchRL components."""
+"""torchrl_robust: action-robust RL (NR-MDP; AR/EAR-DDPG, AR/EAR-TD3) as native TorchRL components."""
 
 from torchrl_robust.envs import ActionMixTransform, MujocoPerturbation, set_mujoco_scales
 from torchrl_robust.modules import (

@@ -1,4 +1,4 @@
-"""Algorithms as objects: DDPG, AR-DDPG, EAR-DDPG and TD3, AR-TD3, EAR-TD3, selected by the ``algo`` config group."""
+"""Algorithms as objects: (AR/EAR-)DDPG and (AR/EAR-)TD3, selected by the ``algo`` config group."""
 
 from torchrl_robust.algorithms.ar_ddpg import ARDDPG
 from torchrl_robust.algorithms.base import (
@@ -22,8 +22,8 @@ __all__ = [
     "DDPG",
     "EARDDPG",
     "EARTD3",
-    "TD3",
     "RUN_INFO_KEYS",
+    "TD3",
     "Algorithm",
     "DelayedUpdateSchedule",
     "RobustAlgorithm",

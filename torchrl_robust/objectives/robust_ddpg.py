@@ -247,7 +247,7 @@ class RobustDDPGLoss(AlphaReader, DDPGLoss):
         if self._alpha == 0:
             return action
         raise KeyError(
-            f"RobustDDPGLoss(alpha={self._alpha}) found neither {keys.executed_action!r} nor "
+            f"{type(self).__name__}(alpha={self._alpha}) found neither {keys.executed_action!r} nor "
             f"{keys.adversary_action!r} in the batch: the critic must train on the executed "
             "action; collect with ActionMixTransform or set_keys(executed_action=...)."
         )

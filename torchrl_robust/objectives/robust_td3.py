@@ -1,4 +1,4 @@
-"""TD3 in the NR-MDP: the protagonist-and-twin-critic loss of AR-TD3 and EAR-TD3, and AR-TD3's adversary loss."""
+"""TD3 in the NR-MDP: the twin-critic protagonist loss of AR-TD3 and EAR-TD3, and AR-TD3's adversary loss."""
 
 from __future__ import annotations
 
@@ -74,7 +74,7 @@ class _MinOfCritics(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         if self.params is None:
-            raise RuntimeError("_MinOfCritics runs inside RobustTD3Loss only, which loads the critics' params.")
+            raise RuntimeError("_MinOfCritics runs inside RobustTD3Loss only (it loads the critics' params).")
         td = tensordict.select(*self.in_keys).expand(self.num_critics, *tensordict.batch_size)
         q = self._vmap(td, self.params).get(self.value_key)
         tensordict.set(self.value_key, q.min(0).values)
@@ -111,9 +111,9 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
     are not the trained Q1. With ``tie_qvalue_network=True`` (default) the module's
     parameters are re-pointed at Q1's storage: the module you passed (a collector's
     vertex search, an evaluation attack, a checkpoint of ``critic.state_dict()``) then
-    always holds the trained Q1. Optimise ``qvalue_network_params`` (both critics), not
-    the module's parameters (they receive no gradient); build the loss on its final
-    device (a later ``loss.to(device)`` reallocates Q1 and breaks the tie).
+    always holds the trained Q1 (``loss.to(device)`` moves Q1 and re-ties the module, so
+    it moves too). Optimise ``qvalue_network_params`` (both critics), not the module's
+    parameters (they receive no gradient).
 
     Args:
         actor_network: the protagonist policy, writing ``tensor_keys.action``.
@@ -281,6 +281,7 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         if vertex is not None:
             vertex.alpha = self.alpha_schedule  # the search mixes with the loss's α, always
             self.__dict__["_target_vertex_search"] = self._make_target_search(vertex)
+        self.tie_qvalue_network = tie_qvalue_network
         if tie_qvalue_network:
             self._tie_qvalue_network()
 
@@ -322,6 +323,17 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
                 raise RuntimeError(f"cannot tie {key}: {tuple(tensor.shape)} vs {tuple(q1.get(key).shape)}")
             tensor.data = q1.get(key)
 
+    def _apply(self, fn, *args, **kwargs):
+        # ``loss.to(device)`` / ``loss.double()``: the vertex modules are not submodules (they
+        # hold the critic), so their bounds move here; Q1 is reallocated, so the tie is redone.
+        out = super()._apply(fn, *args, **kwargs)
+        for search in (self.__dict__.get("vertex_adversary"), self.__dict__.get("_target_vertex_search")):
+            if search is not None:
+                search.low, search.high = fn(search.low), fn(search.high)
+        if self.__dict__.get("tie_qvalue_network"):
+            self._tie_qvalue_network()
+        return out
+
     # ------------------------------------------------------------------ config
     @property
     def has_adversary_network(self) -> bool:
@@ -356,7 +368,9 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         return self.qvalue_network_params.detach()[0]
 
     # ------------------------------------------------------------------ pieces
-    def worst_vertex(self, tensordict: TensorDictBase, *, target: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+    def worst_vertex(
+        self, tensordict: TensorDictBase, *, target: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """The vertex adversary's answer to the action in ``tensordict`` and the value there.
 
         ``target=False``: ``argmin_v Q_1(s, mix(a, v))`` with Q1's live parameters detached
@@ -389,7 +403,9 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         if self.vertex_adversary is not None:
             return self.worst_vertex(tensordict, target=target)[0]
         if self.has_adversary_network:
-            params = self.target_adversary_network_params if target else self._cached_detached_adversary_params
+            params = (
+                self.target_adversary_network_params if target else self._cached_detached_adversary_params
+            )
             with torch.no_grad(), params.to_module(self.adversary_network, preserve_module_state=False):
                 td = tensordict.select(*self.adversary_network.in_keys, strict=False)
                 return self.adversary_network(td).get(self.tensor_keys.adversary_action)
@@ -397,7 +413,8 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
 
     def _critics(self, td: TensorDictBase, params: TensorDictBase) -> torch.Tensor:
         """Every critic's value, ``(num_qvalue_nets, *batch)``, with stacked ``params``."""
-        td = td.select(*self.qvalue_network.in_keys, strict=False).expand(self.num_qvalue_nets, *td.batch_size)
+        td = td.select(*self.qvalue_network.in_keys, strict=False)
+        td = td.expand(self.num_qvalue_nets, *td.batch_size)
         return self._vmap_qvalue_network00(td, params).get(self.tensor_keys.state_action_value).squeeze(-1)
 
     def _clear_all_weakrefs(self, tensordict: TensorDictBase) -> None:
