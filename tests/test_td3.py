@@ -1,5 +1,6 @@
 """The TD3 family: RobustTD3Loss, ARTD3AdversaryLoss and the td3 / ar_td3 / ear_td3 algorithms."""
 
+import inspect
 import itertools
 import json
 
@@ -136,6 +137,34 @@ def test_noise_draw_follows_the_seed():
         torch.manual_seed(seed)
         values.append(loss.loss_value(batch(adversary=False, executed=False))[1]["next_state_value"])
     assert torch.equal(values[0], values[1]) and not torch.equal(values[0], values[2])
+
+
+def test_accepts_every_td3loss_argument():
+    ours = inspect.signature(RobustTD3Loss.__init__).parameters
+    theirs = inspect.signature(TD3Loss.__init__).parameters
+    assert set(theirs) <= set(ours)
+    for name, param in theirs.items():
+        assert ours[name].default == param.default, name
+
+
+def test_critics_train_on_the_executed_action():
+    actor, critic, adversary = nets(6)
+    loss = RobustTD3Loss(actor, critic, adversary=adversary, alpha=0.25)
+    loss.make_value_estimator(gamma=0.99)
+    data = batch(7, alpha=0.25)
+    ran = data["next", "executed_action"]
+    expected = torch.stack(
+        [q_of(critic, loss.qvalue_network_params.data[i], data["observation"], ran) for i in range(2)]
+    ).squeeze(-1)
+    torch.testing.assert_close(loss.loss_value(data)[1]["pred_value"], expected, rtol=1e-5, atol=1e-5)
+    # without the recorded key: the mix of the stored actions, at the loss's α
+    del data["next", "executed_action"]
+    torch.testing.assert_close(loss.loss_value(data)[1]["pred_value"], expected, rtol=1e-5, atol=1e-5)
+    # a renamed key is read
+    renamed = batch(7, alpha=0.25, executed=False)
+    renamed["next", "ran"] = ran
+    loss.set_keys(executed_action=("next", "ran"))
+    torch.testing.assert_close(loss.loss_value(renamed)[1]["pred_value"], expected, rtol=1e-5, atol=1e-5)
 
 
 # ---------------------------------------------------------------------- vertex search vs brute force
@@ -423,6 +452,21 @@ def test_trainer_delays_actor_and_target_updates(tmp_path, algo, adversary_updat
     for key, value in TensorDict.from_module(trainer.agent.critic).items(True, True):
         assert torch.equal(value, loss.qvalue_network_params.data[0].get(key))
     assert torch.isfinite(torch.tensor(trainer.vertex_q_gap(trainer.buffer.sample())))
+
+
+def test_trainer_state_round_trip_keeps_the_tie(tmp_path):
+    cfg = compose_config([*TINY, "algo=ear_td3", "alpha=0.2"])
+    first = Trainer(cfg, tmp_path / "a")
+    first.buffer.extend(first.env.rollout(32, break_when_any_done=False).reshape(-1))
+    for _ in range(2):
+        first.update(first.buffer.sample())
+    second = Trainer(cfg, tmp_path / "b")
+    second.load_state_dict(first.state_dict())
+    for (key, a), b in zip(first.loss.state_dict().items(), second.loss.state_dict().values(), strict=True):
+        assert torch.equal(a, b), key
+    critic, q1 = TensorDict.from_module(second.agent.critic), second.loss.qvalue_network_params.data[0]
+    assert all(torch.equal(critic.get(k), q1.get(k)) for k in critic.keys(True, True))
+    assert second.state.actor_updates == 1
 
 
 def test_ear_td3_trains_end_to_end(tmp_path):
