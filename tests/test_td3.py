@@ -327,7 +327,8 @@ def test_critic_module_is_tied_to_the_trained_q1():
         assert torch.equal(module.get(key), q1.get(key))
     assert any(not torch.equal(p, b) for p, b in zip(critic.parameters(), before, strict=True))
     # a checkpoint round trip copies in place: the tie survives it
-    state = {k: v.clone() + 1 for k, v in loss.state_dict().items()}
+    buffers = dict(loss.named_buffers())  # the action box and noise scales stay: only the weights move
+    state = {k: v.clone() + (0 if k in buffers else 1) for k, v in loss.state_dict().items()}
     loss.load_state_dict(state)
     assert torch.equal(critic.module[0].weight, loss.qvalue_network_params["module", "0", "weight"][0])
     # a dtype/device move reallocates Q1: the module is re-tied (and moves with it), the bounds move
