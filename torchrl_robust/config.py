@@ -300,6 +300,8 @@ class NetworkConfig:
     critic_cells: list[int] = field(default_factory=lambda: [400, 300])
     actor_activation: Activation = Activation.relu
     critic_activation: Activation = Activation.silu
+    # Linear -> LayerNorm -> activation in every hidden layer of the critic (Tessler et al.'s code)
+    critic_layer_norm: bool = False
 
 
 @dataclass

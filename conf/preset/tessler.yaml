@@ -1,11 +1,13 @@
 # @package _global_
 # Tessler et al.'s AR-DDPG settings (tesslerc/ActionRobustRL): python run.py algo=ar_ddpg +preset=tessler
-# Not reproduced: the critic's LayerNorm and the pooled-scalar observation normaliser (a bug).
+# The critic normalises its hidden layers (LayerNorm), as Tessler's code does.
+# Not reproduced: the pooled-scalar observation normaliser (a bug).
 network:
   actor_cells: [64, 64]
   critic_cells: [64, 64]
   actor_activation: tanh
   critic_activation: tanh
+  critic_layer_norm: true
 optim:
   actor_lr: 1.0e-4
   adversary_lr: 1.0e-4

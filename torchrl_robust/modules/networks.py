@@ -22,13 +22,20 @@ class NetworkSpec(Protocol):
     critic_cells: Sequence[int]
     actor_activation: str
     critic_activation: str
+    critic_layer_norm: bool
 
 
-def _mlp(out_features: int, cells: Sequence[int], activation: str) -> MLP:
+def _mlp(out_features: int, cells: Sequence[int], activation: str, layer_norm: bool = False) -> MLP:
     if str(activation) not in _ACTIVATIONS:
         raise ValueError(f"activation={activation!r} is not one of {sorted(_ACTIVATIONS)}.")
+    norm = {}
+    if layer_norm:  # after each hidden linear layer, before its activation (Tessler et al.'s critic)
+        norm = {"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": c} for c in cells]}
     return MLP(
-        out_features=out_features, num_cells=list(cells), activation_class=_ACTIVATIONS[str(activation)]
+        out_features=out_features,
+        num_cells=list(cells),
+        activation_class=_ACTIVATIONS[str(activation)],
+        **norm,
     )
 
 
@@ -60,9 +67,12 @@ def make_actor(
 
 
 def make_critic(cfg: NetworkSpec, in_keys: Sequence[str] = ("observation", "action")) -> ValueOperator:
-    """``Q(s, a)``: an MLP on the concatenated inputs, writing ``state_action_value``."""
+    """``Q(s, a)``: an MLP on the concatenated inputs, writing ``state_action_value``.
+
+    With ``cfg.critic_layer_norm`` every hidden layer is ``Linear → LayerNorm → activation``.
+    """
     return ValueOperator(
-        _mlp(1, cfg.critic_cells, cfg.critic_activation),
+        _mlp(1, cfg.critic_cells, cfg.critic_activation, getattr(cfg, "critic_layer_norm", False)),
         in_keys=list(in_keys),
         out_keys=["state_action_value"],
     )
