@@ -1,4 +1,5 @@
 import json
+import math
 import os
 import re
 import shlex
@@ -77,7 +78,7 @@ def test_every_run_py_command_in_the_readme_composes(tmp_path):
 @pytest.mark.slow
 def test_benchmark_commands_run(tmp_path):
     """The README's benchmark scripts, with tiny budgets."""
-    assert len(_table_commands("python benchmarks/")) == 2
+    assert len(_table_commands("python benchmarks/")) == 3
     env = {**os.environ, "WANDB_MODE": "disabled"}
     out = tmp_path / "speed.json"
     cases = "ddpg,ar_1_extra,ear,floor"
@@ -94,3 +95,12 @@ def test_benchmark_commands_run(tmp_path):
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert {r["search"] for r in json.loads(out.read_text())} == {"exhaustive", "sign"}
+    out = tmp_path / "parity.json"
+    cmd = [sys.executable, "benchmarks/learning_parity.py", "--frames", "1200", "--random-frames", "600",
+           "--seeds", "0", "--jobs", "1", "--eval-episodes", "1", "--workdir", str(tmp_path),
+           "--out", str(out)]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    parity = json.loads(out.read_text())
+    assert {r["side"] for r in parity["rows"]} == {"project", "hand"}
+    assert all(math.isfinite(r["return"]) and r["episode_length"] >= 1 for r in parity["rows"])
