@@ -357,6 +357,9 @@ class GridConfig:
         seed: episode ``e`` of every cell and run uses env seed ``seed + e`` (paired).
         workers: processes sharing the cells (each builds its env once).
         scale_inertia: scale ``body_inertia`` with the mass.
+        allow_incomplete: let runs that did not finish (an interrupted run's last
+            checkpoint) into the means and comparisons; by default they are evaluated,
+            listed with ``status=unfinished`` and left out.
     """
 
     masses: list[float] = field(default_factory=lambda: [1.0])
@@ -366,6 +369,7 @@ class GridConfig:
     seed: int = 12_345
     workers: int = 2
     scale_inertia: bool = False
+    allow_incomplete: bool = False
 
 
 @dataclass

@@ -36,6 +36,7 @@ from torchrl.collectors import paired_comparison
 from torchrl_robust.evaluation.stats import compare_across_seeds, mean_ci
 from torchrl_robust.evaluation.study import cell_mean
 from torchrl_robust.evaluation.summary import ordered_labels
+from torchrl_robust.evaluation.sweep import RUN_CHECKS
 
 __all__ = [
     "MIN_PAIRED_CONDITIONS",
@@ -44,6 +45,7 @@ __all__ = [
     "analyse_study",
     "compare_paired",
     "nominal_gait",
+    "run_checks",
     "run_scores",
 ]
 
@@ -114,6 +116,27 @@ def nominal_gait(actions: Sequence[dict]) -> dict[RunKey, dict[str, float]]:
     return out
 
 
+def run_checks(episodes: Sequence[dict], actions: Sequence[dict] = ()) -> dict[RunKey, dict[str, Any]]:
+    """``(label, seed)`` → the run's calibration and attack checks, as its evaluation recorded them.
+
+    The action-perturbation sweep's record of the run where it has one, else the mass ×
+    friction sweep's (both measure on the nominal cell with the grid's episode seeds). A
+    run whose records predate the checks is left out.
+
+    Examples:
+        >>> row = {"label": "DDPG", "seed": 0, "q_bias": 0.5, "q_bias_ratio": 1.1, "attack_drop": 3.0}
+        >>> run_checks([row, {**row, "seed": 1, "q_bias": None}])
+        {('DDPG', 0): {'q_bias': 0.5, 'q_bias_ratio': 1.1, 'q_mean': None, 'mc_return': None, \
+'attack_drop': 3.0, 'attack_search': None}}
+    """
+    out: dict[RunKey, dict[str, Any]] = {}
+    for r in [*actions, *episodes]:
+        key = (r["label"], r["seed"])
+        if key not in out and r.get("q_bias") is not None:
+            out[key] = {k: r.get(k) for k in RUN_CHECKS}
+    return out
+
+
 def compare_paired(
     episodes: Sequence[dict], first: str, second: str, *, kind: str = "none", num_resamples: int = 10_000
 ) -> dict[str, Any] | None:
@@ -169,6 +192,7 @@ class StudyAnalysis:
         metrics: the :data:`SCORES` some run has (a sweep left out leaves the others NaN).
         scores: :func:`run_scores`.
         gait: :func:`nominal_gait`.
+        checks: :func:`run_checks`.
         per_algorithm: label → score → :func:`~.stats.mean_ci` over its runs.
         masses: the masses evaluated at friction × 1.
         mass_means: label → per mass the mean over runs at friction × 1 (``None`` where none).
@@ -185,6 +209,7 @@ class StudyAnalysis:
     metrics: list[str]
     scores: dict[RunKey, dict[str, float]]
     gait: dict[RunKey, dict[str, float]]
+    checks: dict[RunKey, dict[str, Any]]
     per_algorithm: dict[str, dict[str, dict]]
     masses: list[float]
     mass_means: dict[str, list[float | None]]
@@ -199,6 +224,7 @@ class StudyAnalysis:
             "timing": self.timing,
             "scores": {f"{lb}|seed={seed}": s for (lb, seed), s in sorted(self.scores.items())},
             "nominal_gait": {f"{lb}|seed={seed}": g for (lb, seed), g in sorted(self.gait.items())},
+            "run_checks": {f"{lb}|seed={seed}": c for (lb, seed), c in sorted(self.checks.items())},
             "per_algorithm": self.per_algorithm,
             "action_perturbations": self.action_perturbations,
             "across_seeds": self.across_seeds,
@@ -309,6 +335,7 @@ def analyse_study(
         metrics=metrics,
         scores=scores,
         gait=nominal_gait(actions),
+        checks=run_checks(episodes, actions),
         per_algorithm=per_algorithm,
         masses=masses,
         mass_means=mass_means,

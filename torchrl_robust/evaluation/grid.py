@@ -22,13 +22,24 @@ Perturbation kinds:
 - ``nr_random:α``: the NR mix with a uniformly random adversary at ``α``.
 - ``vertex:α``: the worst-case vertex adversary at ``α`` on the run's own critic
   (a test-time attack none of the references offers).
+
+Beside the returns, every run gets the two numbers a robustness number rests on, from the
+nominal cell (mass 1, friction 1, ``none``) and the same episode seeds: the critic's
+calibration (:func:`~torchrl_robust.trainers.evaluation.critic_calibration` of
+``Q(s, π(s))`` on the episodes' states, in the update's reward units) and the attack's
+realised strength (:func:`~torchrl_robust.trainers.evaluation.attack_drop`: nominal minus
+``vertex`` at the run's training α, paired by seed). A grid without those cells runs them
+anyway, without adding them to its rows.
 """
 
 from __future__ import annotations
 
+import hashlib
 import itertools
+import json
 import multiprocessing as mp
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,14 +51,37 @@ from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_robust.algorithms import make_algorithm
-from torchrl_robust.config import PERTURBATION_KINDS, parse_perturbation, to_config
+from torchrl_robust.config import (
+    PERTURBATION_KINDS,
+    RESUMABLE_KEYS,
+    Config,
+    config_to_dict,
+    parse_perturbation,
+    to_config,
+)
 from torchrl_robust.envs.mujoco_params import set_mujoco_scales
 from torchrl_robust.evaluation.stats import mean_ci
+from torchrl_robust.evaluation.sweep import EvaluationWarning
 from torchrl_robust.trainers.checkpoint import CheckpointManager, run_complete
+from torchrl_robust.trainers.evaluation import Episode, attack_drop, critic_calibration
 from torchrl_robust.trainers.factories import mix_transform
 from torchrl_robust.trainers.runs import load_run
 
-__all__ = ["PERTURBATION_KINDS", "Cell", "evaluate_grid", "first_episodes", "load_run", "parse_perturbation"]
+__all__ = [
+    "PERTURBATION_KINDS",
+    "Cell",
+    "config_id",
+    "evaluate_grid",
+    "first_episodes",
+    "load_run",
+    "parse_perturbation",
+    "split_episodes",
+]
+
+# training keys that do not change what is trained: a run and its longer (or shorter) copy are
+# the same experiment (``config_id``)
+_BOOKKEEPING_KEYS = ("total_frames", "eval_every", "eval_episodes", "eval_adversary", "checkpoint_every",
+                     "log_every")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -99,6 +133,32 @@ def _policy(agent, cell: Cell) -> tuple[TensorDictModuleBase, float]:
     return TensorDictSequential(agent.actor, agent.attack), cell.level
 
 
+def config_id(cfg: Config) -> str:
+    """A short hash of what a run trains: its config without how it ran or how long.
+
+    Left out: the keys a resume may change (``RESUMABLE_KEYS``: device, threads, logger,
+    ...) and the training budget and bookkeeping (``train.total_frames``,
+    ``train.eval_every``, ...), so that an interrupted run's early checkpoint and the
+    finished run have the same id and are never pooled as two seeds.
+
+    Examples:
+        >>> cfg = lambda **kw: to_config({"algo": {"name": "ddpg"}, **kw})
+        >>> a = config_id(cfg(seed=1, train={"total_frames": 1000}, threads=4))
+        >>> a == config_id(cfg(seed=1, train={"total_frames": 9})), a == config_id(cfg(seed=2))
+        (True, False)
+    """
+    d = {k: v for k, v in config_to_dict(cfg).items() if k not in RESUMABLE_KEYS}
+    d["train"] = {k: v for k, v in d["train"].items() if k not in _BOOKKEEPING_KEYS}
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def _first_episode_mask(rollout: TensorDictBase) -> torch.Tensor:
+    """``[batch, time]``: the steps of each batch entry's first episode."""
+    done = rollout["next", "done"].reshape(rollout.shape).long()
+    # a step counts while no done came before it (its own done included)
+    return (done.cumsum(-1) - done) == 0
+
+
 def first_episodes(rollout: TensorDictBase) -> tuple[list[float], list[int]]:
     """Return and length of each batch entry's first episode in a ``[batch, time]`` rollout.
 
@@ -112,15 +172,42 @@ def first_episodes(rollout: TensorDictBase) -> tuple[list[float], list[int]]:
         >>> first_episodes(td)
         ([2.0, 3.0], [2, 3])
     """
-    done = rollout["next", "done"].reshape(rollout.shape).long()
-    # a step counts while no done came before it (its own done included)
-    counted = (done.cumsum(-1) - done) == 0
+    counted = _first_episode_mask(rollout)
     reward = rollout["next", "reward"].reshape(rollout.shape)
     returns = torch.where(counted, reward, torch.zeros_like(reward)).sum(-1)
     return returns.tolist(), counted.sum(-1).tolist()
 
 
-def _run_cells(run_dir: str, cells: list[Cell], episodes: int, seed: int, scale_inertia: bool) -> list[dict]:
+def split_episodes(rollout: TensorDictBase, q: torch.Tensor | None = None) -> list[Episode]:
+    """Each batch entry's first episode of a ``[batch, time]`` rollout as an :class:`Episode`.
+
+    ``q`` (``[batch, time]``, the critic's value of every step's state and action) is cut
+    the same way, for :func:`~torchrl_robust.trainers.evaluation.critic_calibration`.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> done = torch.tensor([[0, 1, 0], [0, 0, 1]], dtype=torch.bool).unsqueeze(-1)
+        >>> td = TensorDict({("next", "done"): done, ("next", "terminated"): done,
+        ...                  ("next", "reward"): torch.ones(2, 3, 1)}, [2, 3])
+        >>> [(e.ret, e.length, e.terminated, e.q.tolist()) for e in split_episodes(td, torch.ones(2, 3))]
+        [(2.0, 2, True, [1.0, 1.0]), (3.0, 3, True, [1.0, 1.0, 1.0])]
+    """
+    counted = _first_episode_mask(rollout)
+    reward = rollout["next", "reward"].reshape(rollout.shape).double()
+    terminated = rollout["next", "terminated"].reshape(rollout.shape)
+    out = []
+    for b in range(rollout.shape[0]):
+        keep = counted[b]
+        rewards = reward[b][keep].numpy()
+        qs = None if q is None else q[b][keep].double().numpy()
+        out.append(Episode(float(rewards.sum()), len(rewards), bool(terminated[b][keep][-1]), rewards, qs))
+    return out
+
+
+def _run_cells(
+    run_dir: str, cells: list[Cell], episodes: int, seed: int, scale_inertia: bool, keep: tuple[Cell, ...]
+) -> dict[str, Any]:
+    """The cells' rows; the cells in ``keep`` also keep their episodes (with Q on the nominal cell)."""
     torch.set_num_threads(1)
     _, env, agent = load_run(run_dir, num_envs=episodes)
     transform = mix_transform(env)
@@ -146,9 +233,34 @@ def _run_cells(run_dir: str, cells: list[Cell], episodes: int, seed: int, scale_
                 break_when_any_done=False, break_when_all_done=True,
             )  # fmt: skip
         returns, lengths = first_episodes(rollout)
-        rows.append({**cell.__dict__, "returns": returns, "lengths": lengths})
+        row = {**cell.__dict__, "returns": returns, "lengths": lengths}
+        if cell in keep:
+            q = None
+            if cell.kind == "none":  # the protagonist alone: the rollout's "action" is π(s)
+                with torch.no_grad():
+                    td = rollout.select(*agent.critic.in_keys).clone()
+                    q = agent.critic(td)[agent.critic.out_keys[0]].reshape(rollout.shape)
+            row["_episodes"] = split_episodes(rollout, q)
+        rows.append(row)
     env.close()
-    return rows
+    return {"rows": rows, "attack_search": agent.attack.resolved_search}
+
+
+def _checks(cfg: Config, nominal: list[Episode], attacked: list[Episode] | None) -> dict[str, Any]:
+    """The run's calibration on the nominal episodes and the attack's drop (``None`` at α = 0)."""
+    calibration = critic_calibration(nominal, gamma=cfg.optim.gamma, reward_scale=cfg.env.reward_scale)
+    drop = None if attacked is None else attack_drop(nominal, attacked)
+    return {
+        "q_bias": calibration["q_bias"],
+        "q_bias_ratio": calibration["q_bias_ratio"],
+        "q_mean": calibration["q_mean"],
+        "mc_return": calibration["mc_return"],
+        "calibration_states": calibration["states"],
+        # at α = 0 the mix ignores the adversary: there is no attack to measure (as in training)
+        "attack_alpha": float(cfg.alpha),
+        "attack_drop": None if drop is None else drop["attack_drop"],
+        "attack_drop_ci": None if drop is None else [drop["attack_drop_ci_low"], drop["attack_drop_ci_high"]],
+    }
 
 
 def evaluate_grid(
@@ -164,9 +276,23 @@ def evaluate_grid(
 ) -> dict[str, Any]:
     """Evaluates the run in ``run_dir`` on every cell of masses × frictions × perturbations.
 
+    An unfinished run (its last checkpoint, no complete ``result.json``) is evaluated
+    with an :class:`~torchrl_robust.evaluation.sweep.EvaluationWarning` naming it; its
+    ``run`` info says ``complete: False``.
+
     Returns:
         ``{"run": {...}, "rows": [...], "wall_time_s": ..., "cells": n}``; each row holds
-        the cell, the per-episode returns and lengths, and mean/std/95% CI.
+        the cell, the per-episode returns and lengths, and mean/std/95% CI. ``run`` holds
+        the run's identity (``algo``, ``alpha``, ``seed``, ``env``, the algorithm's
+        ``run_info``, ``config_id``), the checkpoint's ``frames``, ``complete``, and the
+        checks on the nominal cell's episodes: ``q_bias``, ``q_bias_ratio``, ``q_mean``,
+        ``mc_return`` (``critic_calibration``, reward × ``cfg.env.reward_scale``,
+        discount ``cfg.optim.gamma``), ``attack_drop`` (and ``attack_drop_ci``) at
+        ``attack_alpha`` = ``cfg.alpha``, ``attack_search`` (the attack's resolved search).
+
+    Raises:
+        FileNotFoundError: ``run_dir`` has no ``config.yaml`` or no checkpoint.
+        CheckpointError: its checkpoints are all damaged.
     """
     from omegaconf import OmegaConf
 
@@ -177,18 +303,46 @@ def evaluate_grid(
     kinds = [parse_perturbation(p) for p in perturbations]
     cells = [Cell(float(m), float(f), k, lv) for m, f, (k, lv) in itertools.product(masses, frictions, kinds)]
     run_dir = Path(run_dir)
+    if not (run_dir / "config.yaml").exists():
+        raise FileNotFoundError(f"{run_dir} is not a run directory (no config.yaml).")
     cfg = to_config(OmegaConf.load(run_dir / "config.yaml"))
-    workers = max(1, min(workers, len(cells)))
+    # in this process, before any worker starts: a run without a valid checkpoint fails here
+    loaded = CheckpointManager(run_dir / "checkpoints").load()
+    if loaded is None:
+        raise FileNotFoundError(f"{run_dir} has no checkpoint to evaluate (checkpoints/ holds none).")
+    frames, complete = int(loaded[0]["run_state"]["frames"]), run_complete(run_dir)
+    if not complete:
+        warnings.warn(
+            f"{run_dir} is unfinished (a checkpoint at {frames:,} of {cfg.train.total_frames:,} frames, no "
+            "complete result.json): its numbers are not a finished run's, and the summaries leave it out "
+            "unless grid.allow_incomplete=true.",
+            EvaluationWarning,
+            stacklevel=2,
+        )
+    # the checks' cells: evaluated anyway where the grid lacks them, kept out of its rows
+    nominal = Cell(1.0, 1.0, "none", 0.0)
+    attack = Cell(1.0, 1.0, "vertex", float(cfg.alpha)) if cfg.alpha > 0 else None
+    keep = tuple(c for c in (nominal, attack) if c is not None)
+    extra = [c for c in keep if c not in cells]
+    todo = cells + extra
+    workers = max(1, min(workers, len(todo)))
     started = time.perf_counter()
-    chunks = [cells[i::workers] for i in range(workers)]
-    args = [(str(run_dir), chunk, episodes, seed, scale_inertia) for chunk in chunks]
+    chunks = [todo[i::workers] for i in range(workers)]
+    args = [(str(run_dir), chunk, episodes, seed, scale_inertia, keep) for chunk in chunks]
     if workers == 1:
         parts = [_run_cells(*args[0])]
     else:
         with mp.get_context("spawn").Pool(workers) as pool:
             parts = pool.starmap(_run_cells, args)
+    done = [row for part in parts for row in part["rows"]]
+    kept = {
+        Cell(r["mass"], r["friction"], r["kind"], r["level"]): r.pop("_episodes")
+        for r in done
+        if "_episodes" in r
+    }
+    checks = _checks(cfg, kept[nominal], kept.get(attack))
     rows = sorted(
-        (row for part in parts for row in part),
+        (row for row in done if Cell(row["mass"], row["friction"], row["kind"], row["level"]) not in extra),
         key=lambda r: (r["kind"], r["level"], r["mass"], r["friction"]),
     )
     for row in rows:
@@ -200,7 +354,6 @@ def evaluate_grid(
             ci_high=stats["ci_high"],
             episodes=stats["n"],
         )
-    state = CheckpointManager(run_dir / "checkpoints").load()[0]["run_state"]
     run_info = {
         "run_dir": str(run_dir),
         "algo": cfg.algo.name,
@@ -208,8 +361,11 @@ def evaluate_grid(
         "seed": int(cfg.seed),
         "env": cfg.env.name,
         **make_algorithm(cfg.algo).run_info(),
-        "frames": int(state["frames"]),  # of the checkpoint evaluated
-        "complete": run_complete(run_dir),  # False: an interrupted run's last checkpoint
+        "config_id": config_id(cfg),
+        "frames": frames,  # of the checkpoint evaluated
+        "complete": complete,  # False: an interrupted run's last checkpoint
+        **checks,
+        "attack_search": parts[0]["attack_search"],
     }
     return {
         "run": run_info,

@@ -1,21 +1,39 @@
-"""The evaluation job ``run.py`` runs when ``checkpoint=`` is set: a grid over one or more runs."""
+"""The evaluation job ``run.py`` runs when ``checkpoint=`` is set: a grid over one or more runs.
+
+Each run is evaluated on its own: one that cannot be (no checkpoint yet, a damaged
+``state.pt``) becomes a ``failed`` entry with its error, and the others are still
+evaluated and written. Each run gets a ``status`` (:data:`~.sweep.RUN_STATUSES`): an
+unfinished run is ``unfinished`` (left out of means unless ``grid.allow_incomplete``), and
+two copies of the same run config are never two seeds (:func:`~.sweep.mark_duplicates`).
+"""
 
 from __future__ import annotations
 
 import csv
 import json
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
+from omegaconf import OmegaConf
+
 from torchrl_robust.config import Config
 from torchrl_robust.evaluation.grid import evaluate_grid
-from torchrl_robust.evaluation.sweep import GRID_FILE, read_grid
+from torchrl_robust.evaluation.sweep import (
+    GRID_FILE,
+    RUN_CHECKS,
+    EvaluationWarning,
+    base_status,
+    mark_duplicates,
+    read_grid,
+)
 
-__all__ = ["find_runs", "run_grid_job"]
+__all__ = ["GRID_COLUMNS", "find_runs", "run_grid_job"]
 
-_GRID_COLUMNS = ["algo", "alpha", "seed", "env", "mass", "friction", "kind", "level",
-                 "return_mean", "return_std", "ci_low", "ci_high", "episodes", "run_dir"]  # fmt: skip
+GRID_COLUMNS = ["status", "algo", "alpha", "seed", "env", "complete", "frames", "mass", "friction", "kind",
+                "level", "return_mean", "return_std", "ci_low", "ci_high", "episodes", *RUN_CHECKS, "run_dir",
+                "error"]  # fmt: skip
 
 
 def find_runs(path: str | Path) -> list[Path]:
@@ -44,43 +62,89 @@ def _grid_request(cfg: Config) -> dict[str, Any]:
     }
 
 
-def _finished(out_dir: Path, checkpoint: str, request: dict, runs: list[Path]) -> dict | None:
-    """The job's earlier ``grid.json`` if it answers the same request on the same checkpoints."""
-    from torchrl_robust.trainers.checkpoint import CheckpointManager
+def _checkpoint_state(run_dir: Path) -> tuple[int, bool] | None:
+    """``(frames, complete)`` of the checkpoint a run would be evaluated at; ``None`` if none loads."""
+    from torchrl_robust.trainers.checkpoint import CheckpointError, CheckpointManager, run_complete
 
-    payload = read_grid(out_dir)
-    if payload is None:
-        return None
-    if payload.get("checkpoint") != checkpoint or payload.get("grid") != request:
-        return None
-    done = {(r["run"]["run_dir"], r["run"]["frames"]) for r in payload["runs"]}
-    now = set()
-    for run_dir in runs:
+    try:
         loaded = CheckpointManager(run_dir / "checkpoints").load()
-        now.add((str(run_dir), None if loaded is None else int(loaded[0]["run_state"]["frames"])))
-    return payload if done == now else None
+    except CheckpointError:
+        return None
+    return None if loaded is None else (int(loaded[0]["run_state"]["frames"]), run_complete(run_dir))
+
+
+def _reusable(out_dir: Path, checkpoint: str, request: dict) -> dict[str, dict]:
+    """``run_dir`` → its entry in the job's earlier ``grid.json``, where that answered the same request.
+
+    Failed entries and those written before the per-run checks are not reused.
+    """
+    payload = read_grid(out_dir)
+    if payload is None or payload.get("checkpoint") != checkpoint or payload.get("grid") != request:
+        return {}
+    return {
+        r["run"]["run_dir"]: r
+        for r in payload["runs"]
+        if r["run"].get("status") != "failed" and "attack_drop" in r["run"]
+    }
+
+
+def _failed(run_dir: Path, err: Exception) -> dict[str, Any]:
+    """A failed run's entry: what its ``config.yaml`` says it is, if it can be read, and the error."""
+    run: dict[str, Any] = {"run_dir": str(run_dir)}
+    try:
+        saved = OmegaConf.load(run_dir / "config.yaml")
+        run.update(algo=saved.algo.name, alpha=float(saved.alpha), seed=int(saved.seed), env=saved.env.name)
+    except Exception:  # the run is already failed: name what can be named
+        pass
+    error = f"{type(err).__name__}: {err}"
+    warnings.warn(
+        f"{run_dir} was not evaluated ({error}); the other runs are.", EvaluationWarning, stacklevel=3
+    )
+    return {"run": {**run, "status": "failed", "error": error}, "rows": []}
+
+
+def _write_csv(path: Path, runs: list[dict]) -> None:
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=GRID_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        for run in runs:
+            for row in run["rows"] or [{}]:  # a failed run: one row with its status and error
+                writer.writerow({**run["run"], **row})
 
 
 def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     """Evaluates every run under ``cfg.checkpoint`` on ``cfg.grid``; writes ``grid.json`` and ``grid.csv``.
 
-    With ``cfg.resume`` (the default), a job folder whose ``grid.json`` already answers
-    the same grid on the same checkpoints (same runs, same frame counts) is not
-    evaluated again: rerunning an interrupted evaluation sweep into the same
-    ``hydra.sweep.dir`` only does the jobs that did not finish.
+    A run that cannot be evaluated is a ``failed`` entry (``error`` says why) and the
+    others are evaluated. Every entry has a ``status``: ``ok``, ``unfinished`` (the run
+    did not finish and ``grid.allow_incomplete`` is false), ``duplicate`` (the same run
+    config as another run of the job, which is kept: see :func:`~.sweep.mark_duplicates`)
+    or ``failed``.
+
+    With ``cfg.resume`` (the default), a run whose entry in the job folder's earlier
+    ``grid.json`` answers the same grid on the same checkpoint (same frames, same
+    completeness) is not evaluated again, and a job with nothing new is not rewritten
+    (``reused`` in the returned payload): rerunning an interrupted evaluation sweep into
+    the same ``hydra.sweep.dir`` only does what did not finish, failed runs included.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     g = cfg.grid
     request = _grid_request(cfg)
     run_dirs = find_runs(cfg.checkpoint)
-    if cfg.resume and (payload := _finished(out_dir, str(cfg.checkpoint), request, run_dirs)) is not None:
-        payload["reused"] = True
-        return payload
-    runs = []
+    earlier = _reusable(out_dir, str(cfg.checkpoint), request) if cfg.resume else {}
+    runs, reused = [], 0
     for run_dir in run_dirs:
-        runs.append(
-            evaluate_grid(
+        entry = earlier.get(str(run_dir))
+        if entry is not None and _checkpoint_state(run_dir) == (
+            entry["run"]["frames"],
+            entry["run"]["complete"],
+        ):
+            runs.append(entry)
+            reused += 1
+            continue
+        try:
+            entry = evaluate_grid(
                 run_dir,
                 masses=g.masses,
                 frictions=g.frictions,
@@ -90,15 +154,25 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
                 workers=g.workers,
                 scale_inertia=g.scale_inertia,
             )
-        )
-    payload = {"checkpoint": str(cfg.checkpoint), "grid": request, "runs": runs}
+        except Exception as err:  # one bad run must not discard the others' results
+            entry = _failed(run_dir, err)
+        runs.append(entry)
+    before = [(r["run"].get("status"), r["run"].get("duplicate_of")) for r in runs]
+    for run in runs:  # statuses from scratch: allow_incomplete, or the set of runs, may have changed
+        run["run"].pop("duplicate_of", None)
+        run["run"]["status"] = base_status(run["run"], g.allow_incomplete)
+    mark_duplicates([r["run"] for r in runs])
+    payload = {
+        "checkpoint": str(cfg.checkpoint),
+        "grid": request,
+        "allow_incomplete": bool(g.allow_incomplete),
+        "runs": runs,
+    }
+    after = [(r["run"]["status"], r["run"].get("duplicate_of")) for r in runs]
+    if reused == len(runs) and before == after and (out_dir / GRID_FILE).exists():
+        return {**payload, "reused": True}
     tmp = out_dir / f"{GRID_FILE}.tmp"
     tmp.write_text(json.dumps(payload, indent=1, default=float))
-    with open(out_dir / "grid.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=_GRID_COLUMNS, extrasaction="ignore")
-        writer.writeheader()
-        for run in runs:
-            for row in run["rows"]:
-                writer.writerow({**run["run"], **row})
+    _write_csv(out_dir / "grid.csv", runs)
     os.replace(tmp, out_dir / GRID_FILE)  # last: its presence marks the job as done
     return payload

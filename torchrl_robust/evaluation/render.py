@@ -72,6 +72,11 @@ def _section(heading: str, *blocks: str) -> str:
     return "\n\n".join([f"## {heading}", *blocks])
 
 
+def _number(value: float | None, spec: str) -> str:
+    """``value`` formatted, "–" where a run's record predates it (``None``) or it is NaN."""
+    return "–" if value is None or value != value else format(value, spec)
+
+
 def _fmt_ci(stats: dict) -> str:
     if stats["n"] < 2:
         return f"{stats['mean']:.0f} (1 run)"
@@ -127,6 +132,7 @@ def _runs(a: StudyAnalysis) -> str:
         for r in sorted((r for r in a.training if r["label"] == lb), key=lambda r: r["seed"]):
             attacked = r.get("final_eval_return_vertex_adversary")
             g = a.gait.get((r["label"], r["seed"]))
+            c = a.checks.get((r["label"], r["seed"]), {})
             rows.append(
                 [
                     r["label"],
@@ -137,11 +143,23 @@ def _runs(a: StudyAnalysis) -> str:
                     "–" if attacked is None else f"{attacked:.0f}",
                     "–" if g is None else f"{g['episode_length']:.0f}",
                     "–" if g is None else f"{g['return_per_step']:.2f}",
+                    _number(c.get("q_bias"), "+.2f"),
+                    _number(c.get("q_bias_ratio"), ".2f"),
+                    _number(c.get("attack_drop"), "+.0f"),
+                    c.get("attack_search") or "–",
                 ]
             )
     header = ["", "seed", "frames", "s / 1k steps", f"final eval return ({episodes} episodes)",
-              "under vertex attack", "nominal episode length", "return / step"]  # fmt: skip
-    return _section("Runs", _table(header, rows))
+              "under vertex attack", "nominal episode length", "return / step", "Q − MC return",
+              "Q / MC return", "attack drop", "attack search"]  # fmt: skip
+    legend = (
+        "`Q − MC return`, `Q / MC return`: the critic's Q(s, π(s)) on the states of the evaluation's "
+        "nominal episodes against the discounted return they earned, in the update's reward units; "
+        "`attack drop`: nominal return minus the return under the vertex attack at the run's training α, "
+        "paired by episode seed, with the search the attack ran; – where the run's evaluation record "
+        "predates these checks."
+    )
+    return _section("Runs", _table(header, rows), legend)
 
 
 def _scores(a: StudyAnalysis) -> str:

@@ -36,10 +36,22 @@ def cell_mean(row: Mapping[str, Any]) -> float:
 
 
 def load_training(train_dir: str | Path) -> list[dict[str, Any]]:
-    """One dict per finished training job of the sweep: its ``result.json``, ``label`` and ``run_dir``."""
-    return [{**r, "label": label_of(r)} for r in training_records(train_dir)]
+    """One dict per finished training job of the sweep: its ``result.json``, ``label`` and ``run_dir``.
+
+    A run whose ``result.json`` says it did not finish (``status`` other than ``complete``)
+    is left out: its timing and returns are not a finished run's.
+    """
+    return [
+        {**r, "label": label_of(r)}
+        for r in training_records(train_dir)
+        if r.get("status", "complete") == "complete"
+    ]
 
 
 def load_episodes(eval_dir: str | Path) -> list[dict[str, Any]]:
-    """One dict per run × cell of an evaluation sweep (:func:`~.sweep.grid_records`) with its ``label``."""
-    return [{**r, "label": label_of(r)} for r in evaluation_records(eval_dir)]
+    """One dict per run × cell of an evaluation sweep (:func:`~.sweep.evaluation_records`) with its ``label``.
+
+    Only the ``ok`` runs: an ``unfinished``, ``duplicate`` or ``failed`` one is in the
+    sweep's summary (with its status), never in a mean or a comparison.
+    """
+    return [{**r, "label": label_of(r)} for r in evaluation_records(eval_dir) if r["status"] == "ok"]

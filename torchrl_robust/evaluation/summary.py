@@ -20,7 +20,13 @@ from typing import Any
 
 from torchrl_robust.algorithms import label_of
 from torchrl_robust.evaluation.stats import mean_ci
-from torchrl_robust.evaluation.sweep import grid_records, job_dirs, read_job_status, read_result
+from torchrl_robust.evaluation.sweep import (
+    RUN_CHECKS,
+    evaluation_records,
+    job_dirs,
+    read_job_status,
+    read_result,
+)
 
 __all__ = [
     "LABEL_ORDER",
@@ -49,6 +55,9 @@ SUMMARY_COLUMNS = [
     "ci_low",
     "ci_high",
     "episodes",
+    "complete",
+    "frames",
+    *RUN_CHECKS,
     "run_dir",
     "error",
 ]
@@ -79,27 +88,45 @@ def ordered_labels(labels) -> list[str]:
 
 
 # the fields of a run × cell record (:func:`~torchrl_robust.evaluation.sweep.grid_records`) a row keeps
-_CELL_FIELDS = ("algo", "alpha", "seed", "env", "mass", "friction", "level", "return_mean", "return_std",
-                "ci_low", "ci_high", "episodes", "run_dir")  # fmt: skip
+_CELL_FIELDS = ("status", "algo", "alpha", "seed", "env", "mass", "friction", "level", "return_mean",
+                "return_std", "ci_low", "ci_high", "episodes", "complete", "frames", *RUN_CHECKS,
+                "run_dir")  # fmt: skip
 
 
-def _ok_row(job: Path, record: dict[str, Any]) -> dict[str, Any]:
-    label = algo_label(record["algo"], record.get("update_ratio"), record.get("schedule"))
-    fields = {k: record[k] for k in _CELL_FIELDS}
-    return {"job": job.name, "status": "ok", "label": label, "perturbation": record["kind"], **fields}
+def _why_excluded(record: dict[str, Any]) -> str | None:
+    status = record.get("status")
+    if status == "duplicate":
+        return f"duplicate of {record.get('duplicate_of')} (the same run config; that one is counted)"
+    if status == "unfinished":
+        return f"unfinished: a checkpoint at {record.get('frames')} frames (grid.allow_incomplete=false)"
+    return record.get("error")
 
 
-def _rows_of_job(job: Path) -> list[dict[str, Any]]:
+def _eval_row(job: Path, record: dict[str, Any]) -> dict[str, Any]:
+    label = None if record.get("algo") is None else algo_label(record["algo"], record.get("update_ratio"),
+                                                                record.get("schedule"))  # fmt: skip
+    fields = {k: record.get(k) for k in _CELL_FIELDS}
+    return {"job": job.name, **fields, "label": label, "perturbation": record.get("kind"),
+            "error": _why_excluded(record)}  # fmt: skip
+
+
+def _rows_of_job(job: Path, records: list[dict[str, Any]] | None) -> list[dict[str, Any]]:
     base = {"job": job.name}
-    records = grid_records(job)
-    if records is not None:
-        return [_ok_row(job, rec) for rec in records]
+    if records:
+        return [_eval_row(job, rec) for rec in records]
     r = read_result(job)
     if r is not None:
         return [
             {
                 **base,
                 "status": "ok" if r.get("status") == "complete" else r.get("status"),
+                "complete": r.get("status") == "complete",
+                "frames": r.get("frames"),
+                # the training's own final checks (on its evaluation seeds), where it wrote them
+                "q_bias": r.get("final_q_bias"),
+                "q_bias_ratio": r.get("final_q_bias_ratio"),
+                "attack_drop": r.get("final_attack_drop"),
+                "attack_search": r.get("attack_search"),
                 "algo": r["algo"],
                 "label": algo_label(r["algo"], r.get("update_ratio"), r.get("schedule")),
                 "alpha": r["alpha"],
@@ -128,8 +155,17 @@ def _rows_of_job(job: Path) -> list[dict[str, Any]]:
 
 
 def collect_rows(sweep_dir: str | Path) -> list[dict[str, Any]]:
-    """One row per run × cell (and one ``failed`` row per job without results)."""
-    return [row for job in job_dirs(sweep_dir) for row in _rows_of_job(job)]
+    """One row per run × cell (and one ``failed`` row per job, or evaluated run, without results).
+
+    An evaluated run's rows carry its ``status`` (``ok``, ``unfinished``, ``duplicate``
+    across the whole sweep, ``failed``: :func:`~torchrl_robust.evaluation.sweep.evaluation_records`),
+    ``complete``, ``frames`` and its checks (:data:`~torchrl_robust.evaluation.sweep.RUN_CHECKS`);
+    ``error`` says why a row is left out of the means.
+    """
+    by_job: dict[str, list[dict[str, Any]]] = {}
+    for rec in evaluation_records(sweep_dir):
+        by_job.setdefault(rec["job"], []).append(rec)
+    return [row for job in job_dirs(sweep_dir) for row in _rows_of_job(job, by_job.get(job.name))]
 
 
 def _aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -169,7 +205,7 @@ def write_summary_csv(rows: Iterable[dict[str, Any]], path: str | Path) -> Path:
         >>> import tempfile
         >>> path = write_summary_csv([{"status": "ok", "label": "DDPG"}], Path(tempfile.mkdtemp()) / "s.csv")
         >>> path.read_text().splitlines()[1]
-        'ok,,,DDPG,,,,,,,,,,,,,,'
+        'ok,,,DDPG,,,,,,,,,,,,,,,,,,,,,,'
     """
     path = Path(path)
 
@@ -205,11 +241,15 @@ def write_summary(
     sweep_dir = Path(sweep_dir)
     rows = collect_rows(sweep_dir)
     write_summary_csv(rows, sweep_dir / "summary.csv")
-    failed = sorted({r["job"] for r in rows if r["status"] != "ok"})
+    # an unfinished or duplicate run was evaluated: its job did not fail, the run is left out
+    excluded = ("unfinished", "duplicate")
+    failed = sorted({r["job"] for r in rows if r["status"] != "ok" and r["status"] not in excluded})
+    left_out = sorted({(r["job"], r["run_dir"], r["status"]) for r in rows if r["status"] in excluded})
     payload = {
         "sweep_dir": str(sweep_dir),
         "jobs": len(job_dirs(sweep_dir)),
         "failed_jobs": failed,
+        "excluded_runs": [dict(zip(("job", "run_dir", "status"), r, strict=True)) for r in left_out],
         "rows": len(rows),
         "by_algorithm": _aggregate(rows),
     }

@@ -19,13 +19,22 @@ Examples:
     >>> grid = {"runs": [{"run": {"algo": "ddpg", "seed": 0}, "episode_seeds": [7],
     ...                   "rows": [{"mass": 1.0, "kind": "none", "returns": [5.0]}]}]}
     >>> _ = (sweep / "0_run" / GRID_FILE).write_text(json.dumps(grid))
-    >>> evaluation_records(sweep)
-    [{'algo': 'ddpg', 'seed': 0, 'mass': 1.0, 'kind': 'none', 'returns': [5.0], 'episode_seeds': [7]}]
+    >>> (record,) = evaluation_records(sweep)
+    >>> record
+    {'algo': 'ddpg', 'seed': 0, 'status': 'ok', 'mass': 1.0, 'kind': 'none', 'returns': [5.0], ...}
+    >>> record["episode_seeds"], record["job"]
+    ([7], '0_run')
+
+A run of an evaluation job has a ``status`` (:data:`RUN_STATUSES`); only ``ok`` runs enter
+a mean or a comparison. ``unfinished`` and ``duplicate`` runs are kept in the files, with
+their numbers, so that what was left out stays visible.
 """
 
 from __future__ import annotations
 
 import json
+import warnings
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,9 +42,14 @@ __all__ = [
     "GRID_FILE",
     "JOB_STATUS_FILE",
     "RESULT_FILE",
+    "RUN_CHECKS",
+    "RUN_STATUSES",
+    "EvaluationWarning",
+    "base_status",
     "evaluation_records",
     "grid_records",
     "job_dirs",
+    "mark_duplicates",
     "read_grid",
     "read_job_status",
     "read_result",
@@ -45,6 +59,86 @@ __all__ = [
 GRID_FILE = "grid.json"
 RESULT_FILE = "result.json"
 JOB_STATUS_FILE = "job_status.json"
+
+# a run's status in an evaluation job: ``ok`` (counted), ``unfinished`` (an interrupted run's last
+# checkpoint, left out unless ``grid.allow_incomplete``), ``duplicate`` (another copy of the same
+# run config is kept), ``failed`` (not evaluated: ``error`` says why)
+RUN_STATUSES = ("ok", "unfinished", "duplicate", "failed")
+
+# the per-run checks an evaluation writes into a run's info (the critic's calibration on the nominal
+# episodes, the vertex attack's realised drop at the run's α): every table carries them beside the returns
+RUN_CHECKS = ("q_bias", "q_bias_ratio", "q_mean", "mc_return", "attack_drop", "attack_search")
+
+# the run fields that, with ``config_id`` (a hash of the training config, frames budget and
+# bookkeeping left out), say two evaluated runs are the same experiment
+_IDENTITY = ("algo", "update_ratio", "schedule", "alpha", "seed", "env", "config_id")
+
+
+class EvaluationWarning(UserWarning):
+    """An evaluated run is not counted as a finished one (unfinished, a duplicate, or failed)."""
+
+
+def base_status(run: Mapping[str, Any], allow_incomplete: bool = False) -> str:
+    """``failed``, ``unfinished`` (``complete`` is ``False`` and not ``allow_incomplete``) or ``ok``.
+
+    A run whose record predates the ``complete`` field (``None``) is ``ok``: such records
+    were only made of finished runs.
+
+    Examples:
+        >>> base_status({"complete": False}), base_status({"complete": False}, allow_incomplete=True)
+        ('unfinished', 'ok')
+        >>> base_status({"status": "failed"}), base_status({})
+        ('failed', 'ok')
+    """
+    if run.get("status") == "failed":
+        return "failed"
+    return "unfinished" if run.get("complete") is False and not allow_incomplete else "ok"
+
+
+def _rank(run: Mapping[str, Any]) -> tuple[bool, int]:
+    # the copy kept: a finished one over an unfinished one, then the one trained longer
+    return run.get("complete") is not False, int(run.get("frames") or 0)
+
+
+def mark_duplicates(runs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Marks all but one of the runs that are the same experiment as ``duplicate``; returns those marked.
+
+    Two runs are the same experiment when their algorithm (and its update ratio and
+    schedule), α, seed, env and ``config_id`` agree (a record without ``config_id``
+    compares the rest). Of each such group the finished run is kept, then the one with
+    more frames, then the first; the others get ``status="duplicate"`` and
+    ``duplicate_of`` (the kept run's ``run_dir``), with an :class:`EvaluationWarning`.
+    ``failed`` runs take no part. The dicts are changed in place.
+
+    Examples:
+        >>> a = {"algo": "ddpg", "seed": 0, "frames": 1000, "complete": False, "run_dir": "a"}
+        >>> b = {"algo": "ddpg", "seed": 0, "frames": 300, "complete": True, "run_dir": "b"}
+        >>> import warnings
+        >>> with warnings.catch_warnings(record=True):
+        ...     [r["run_dir"] for r in mark_duplicates([a, b])], a["status"], a["duplicate_of"]
+        (['a'], 'duplicate', 'b')
+    """
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for run in runs:
+        if run.get("status") != "failed":
+            groups.setdefault(tuple(run.get(k) for k in _IDENTITY), []).append(run)
+    marked = []
+    for group in groups.values():
+        kept = max(group, key=_rank)  # max keeps the first of equals
+        for run in group:
+            if run is kept:
+                continue
+            run["status"], run["duplicate_of"] = "duplicate", kept.get("run_dir")
+            marked.append(run)
+            warnings.warn(
+                f"{run.get('run_dir')} ({run.get('frames')} frames, complete={run.get('complete')}) is the "
+                f"same run config as {kept.get('run_dir')} ({kept.get('frames')} frames, "
+                f"complete={kept.get('complete')}): it is marked duplicate and left out of the means, "
+                "not pooled as another seed.",
+                EvaluationWarning,
+                stacklevel=2,
+            )
+    return marked
 
 
 def job_dirs(sweep_dir: str | Path) -> list[Path]:
@@ -77,20 +171,35 @@ def grid_records(job_dir: str | Path) -> list[dict[str, Any]] | None:
     A record is the run's fields (``algo``, ``seed``, ``alpha``, ``run_dir``, ...), the
     cell's (``mass``, ``friction``, ``kind``, ``level``, ``returns``, ``return_mean``, ...)
     and the run's ``episode_seeds``: the pairing key of episodes across runs and cells.
+    A run's ``status`` defaults to ``ok`` (records made before it was written); a ``failed``
+    run, which has no cells, gives one record with its ``error`` and no cell fields.
     """
     grid = read_grid(job_dir)
     if grid is None:
         return None
-    return [
-        {**run["run"], **cell, "episode_seeds": run.get("episode_seeds")}
-        for run in grid["runs"]
-        for cell in run["rows"]
-    ]
+    return [rec for run in grid["runs"] for rec in _run_records(run)]
+
+
+def _run_records(run: Mapping[str, Any]) -> list[dict[str, Any]]:
+    info = {**run["run"], "status": run["run"].get("status", "ok")}
+    if info["status"] == "failed":
+        return [{**info, "episode_seeds": run.get("episode_seeds")}]
+    return [{**info, **cell, "episode_seeds": run.get("episode_seeds")} for cell in run["rows"]]
 
 
 def evaluation_records(sweep_dir: str | Path) -> list[dict[str, Any]]:
-    """:func:`grid_records` of every evaluation job of a sweep, in job order."""
-    return [rec for job in job_dirs(sweep_dir) for rec in grid_records(job) or ()]
+    """:func:`grid_records` of every evaluation job of a sweep, in job order, each with its ``job`` name.
+
+    The same experiment evaluated in two jobs (e.g. an interrupted run's early checkpoint
+    and the finished run) is counted once: :func:`mark_duplicates` over the sweep's runs.
+    """
+    runs = []  # (job, the run's entry with its status), the run info shared by its cells' records
+    for job in job_dirs(sweep_dir):
+        grid = read_grid(job)
+        for run in grid["runs"] if grid is not None else ():
+            runs.append((job, {**run, "run": {**run["run"], "status": run["run"].get("status", "ok")}}))
+    mark_duplicates([run["run"] for _, run in runs])
+    return [{**rec, "job": job.name} for job, run in runs for rec in _run_records(run)]
 
 
 def training_records(sweep_dir: str | Path) -> list[dict[str, Any]]:
