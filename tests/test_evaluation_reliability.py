@@ -80,6 +80,7 @@ def test_a_bad_run_fails_alone_and_the_others_are_written(good, tmp_path, monkey
     assert by_name["b_truncated"]["seed"] == 1 and by_name["c_killed"]["algo"] == "ear_ddpg"  # named
     written = json.loads((sweep / "job" / "grid.json").read_text())
     assert [len(r["rows"]) for r in written["runs"]] == [1, 0, 0]
+    assert all(r["wall_time_s"] >= 0 for r in written["runs"])  # run.py sums them
     rows = _csv(sweep / "job" / "grid.csv")
     assert [(Path(r["run_dir"]).name, r["status"]) for r in rows] == [
         ("a_good", "ok"), ("b_truncated", "failed"), ("c_killed", "failed"),

@@ -167,6 +167,19 @@ def test_report_scores_every_run_from_its_episodes(study):
     by_kind = {c["kind"]: sum(c["returns"]) / 2 for c in cells}
     assert score["nominal"] == pytest.approx(by_kind["none"])
     assert score["attacked"] == pytest.approx(by_kind["vertex"])  # vertex:0.1 = the training α
+    # each run's calibration and attack checks: the action sweep's run info, in the runs table
+    info = next(r for r in runs if r["run"]["algo"] == "ear_ddpg" and r["run"]["seed"] == 0)["run"]
+    checks = results["run_checks"]["EAR-DDPG|seed=0"]
+    assert len(results["run_checks"]) == 4 and checks == {k: info[k] for k in checks}
+    assert info["attack_drop"] == pytest.approx(by_kind["none"] - by_kind["vertex"], rel=1e-4, abs=1e-3)
+    (row,) = [
+        ln
+        for ln in (study / "report" / "results.md").read_text().splitlines()
+        if ln.startswith("| EAR-DDPG | 0 |")
+    ]
+    assert row.endswith(
+        f"| {info['q_bias']:+.2f} | {info['q_bias_ratio']:.2f} | {info['attack_drop']:+.0f} | exhaustive |"
+    )
 
 
 def test_report_comparisons_tables_and_plots(study):

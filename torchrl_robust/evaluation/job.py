@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -88,7 +89,7 @@ def _reusable(out_dir: Path, checkpoint: str, request: dict) -> dict[str, dict]:
     }
 
 
-def _failed(run_dir: Path, err: Exception) -> dict[str, Any]:
+def _failed(run_dir: Path, err: Exception, seconds: float) -> dict[str, Any]:
     """A failed run's entry: what its ``config.yaml`` says it is, if it can be read, and the error."""
     run: dict[str, Any] = {"run_dir": str(run_dir)}
     try:
@@ -100,7 +101,7 @@ def _failed(run_dir: Path, err: Exception) -> dict[str, Any]:
     warnings.warn(
         f"{run_dir} was not evaluated ({error}); the other runs are.", EvaluationWarning, stacklevel=3
     )
-    return {"run": {**run, "status": "failed", "error": error}, "rows": []}
+    return {"run": {**run, "status": "failed", "error": error}, "rows": [], "wall_time_s": seconds}
 
 
 def _write_csv(path: Path, runs: list[dict]) -> None:
@@ -143,6 +144,7 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
             runs.append(entry)
             reused += 1
             continue
+        started = time.perf_counter()
         try:
             entry = evaluate_grid(
                 run_dir,
@@ -155,7 +157,7 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
                 scale_inertia=g.scale_inertia,
             )
         except Exception as err:  # one bad run must not discard the others' results
-            entry = _failed(run_dir, err)
+            entry = _failed(run_dir, err, time.perf_counter() - started)
         runs.append(entry)
     before = [(r["run"].get("status"), r["run"].get("duplicate_of")) for r in runs]
     for run in runs:  # statuses from scratch: allow_incomplete, or the set of runs, may have changed

@@ -20,7 +20,7 @@ __all__ = ["plot_heatmaps", "plot_learning_curves", "plot_mass_curves", "plot_su
 
 
 def read_summary(path: str | Path) -> list[dict]:
-    """Rows of a ``summary.csv`` with numbers parsed; failed rows dropped."""
+    """Rows of a ``summary.csv`` with numbers parsed; rows not ``ok`` (failed, unfinished, ...) dropped."""
     rows = []
     with open(path, newline="") as f:
         for r in csv.DictReader(f):
