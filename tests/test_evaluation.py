@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import tiny_run
 
 from torchrl_robust.config import compose_config
 from torchrl_robust.evaluation import evaluate_grid, mean_ci, parse_perturbation, write_summary
@@ -30,11 +31,7 @@ LAYERS = {
 
 
 def _train_tiny(run_dir, algo="ear_ddpg", seed=0):
-    overrides = [
-        f"algo={algo}", f"seed={seed}", "env=Hopper-v4", "logger=csv", "train.total_frames=600",
-        "train.init_random_frames=300", "train.eval_every=0", "train.eval_episodes=1",
-        "network.actor_cells=[16]", "network.critic_cells=[16]", "optim.batch_size=32",
-    ]  # fmt: skip
+    overrides = [f"algo={algo}", f"seed={seed}", "logger=csv", *tiny_run()]
     cfg = compose_config(overrides)
     return train(cfg, run_dir)
 

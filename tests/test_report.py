@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import tiny_run
 
 from torchrl_robust.evaluation.analysis import (
     MIN_PAIRED_CONDITIONS,
@@ -25,11 +26,7 @@ from torchrl_robust.evaluation.study import load_episodes
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = Path("docs") / "results" / "hopper-v4"
-TINY = [
-    "env=Hopper-v4", "logger=csv", "train.total_frames=600", "train.init_random_frames=300",
-    "train.eval_every=0", "train.eval_episodes=1", "network.actor_cells=[16]",
-    "network.critic_cells=[16]", "optim.batch_size=32", "hydra/launcher=local",
-]  # fmt: skip
+TINY = [*tiny_run(), "logger=csv", "hydra/launcher=local"]
 
 
 def _run(*args):
