@@ -11,6 +11,12 @@ alpha: 0.1
 seed: 0
 device: cpu
 
+# Defaults from evidence (docs/results/learning/): a LayerNorm critic cut DDPG's overestimation of its
+# values on Hopper-v4 from 24-183x to 8-9x (3 seeds each, 200k frames, 64-64 nets). Set here, not in the
+# schema, so that runs saved before it (their config.yaml has no such key) still load as they trained.
+network:
+  critic_layer_norm: true
+
 hydra:
   run:
     # Same command -> same folder -> rerunning it resumes from the last checkpoint.

@@ -21,6 +21,7 @@ hydra:
 network:
   actor_cells: [64, 64]
   critic_cells: [64, 64]
+  critic_layer_norm: false  # the first edition's critics (before the LayerNorm default), reproducible
 train:
   total_frames: 300000
   eval_every: 20000

@@ -117,6 +117,9 @@ def mark_duplicates(runs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         >>> with warnings.catch_warnings(record=True):
         ...     [r["run_dir"] for r in mark_duplicates([a, b])], a["status"], a["duplicate_of"]
         (['a'], 'duplicate', 'b')
+        >>> c = dict(b, frames=300)  # the same run folder, evaluated on another grid: not a duplicate
+        >>> mark_duplicates([b, c])
+        []
     """
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for run in runs:
@@ -126,7 +129,8 @@ def mark_duplicates(runs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     for group in groups.values():
         kept = max(group, key=_rank)  # max keeps the first of equals
         for run in group:
-            if run is kept:
+            # the same run folder evaluated on two grids (one job, two evaluate_grid calls) is one run
+            if run is kept or _same_dir(run.get("run_dir"), kept.get("run_dir")):
                 continue
             run["status"], run["duplicate_of"] = "duplicate", kept.get("run_dir")
             marked.append(run)
@@ -139,6 +143,10 @@ def mark_duplicates(runs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 stacklevel=2,
             )
     return marked
+
+
+def _same_dir(a: str | None, b: str | None) -> bool:
+    return a is not None and b is not None and Path(a).resolve() == Path(b).resolve()
 
 
 def job_dirs(sweep_dir: str | Path) -> list[Path]:

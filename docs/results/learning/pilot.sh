@@ -3,9 +3,10 @@
 #   bash docs/results/learning/pilot.sh [train|report]
 # Hopper-v4, 64-64 networks (smaller than the 400-300 default, to fit the CPU budget), 200k frames,
 # seeds 0-2, alpha = 0.1 (the evaluation attack's strength; DDPG and TD3 train at alpha = 0):
-#   ddpg       today's defaults (the EAR author's settings: +preset=ear_author at 64-64)
+#   ddpg       the defaults before this pilot (the EAR author's settings: +preset=ear_author at 64-64)
 #   ddpg_ln    the same with a LayerNorm critic (network.critic_layer_norm=true; Tessler's critic)
 #   td3        the TD3 base (twin critics, clipped double-Q, target smoothing, policy delay 2)
+# (network.critic_layer_norm is written out: the pilot made true the default afterwards.)
 # Every run is evaluated at its end on 10 nominal episodes and 10 under the worst-vertex attack at
 # alpha = 0.1 with the same env seeds (train.eval_episodes=10): result.json holds the return, the
 # critic's calibration (final_q_bias_ratio) and the attack's paired drop. Nothing is selected.
@@ -20,10 +21,12 @@ COMMON=(env=Hopper-v4 alpha=0.1 "network.actor_cells=[64,64]" "network.critic_ce
 
 if [[ $stage == train || $stage == all ]]; then
   # the three variants side by side (3 processes on this 2-core machine), seeds in sequence within each
-  python run.py -m "${COMMON[@]}" algo=ddpg "hydra.sweep.dir=$OUT/ddpg" 'hydra.sweep.subdir=seed-${seed}' &
+  python run.py -m "${COMMON[@]}" algo=ddpg network.critic_layer_norm=false "hydra.sweep.dir=$OUT/ddpg" \
+    'hydra.sweep.subdir=seed-${seed}' &
   python run.py -m "${COMMON[@]}" algo=ddpg network.critic_layer_norm=true "hydra.sweep.dir=$OUT/ddpg_ln" \
     'hydra.sweep.subdir=seed-${seed}' &
-  python run.py -m "${COMMON[@]}" algo=td3 "hydra.sweep.dir=$OUT/td3" 'hydra.sweep.subdir=seed-${seed}' &
+  python run.py -m "${COMMON[@]}" algo=td3 network.critic_layer_norm=false "hydra.sweep.dir=$OUT/td3" \
+    'hydra.sweep.subdir=seed-${seed}' &
   wait
 fi
 
