@@ -16,7 +16,53 @@ from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule, as_alpha_sc
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 
-__all__ = ["RobustDDPGLoss"]
+__all__ = ["RobustDDPGLoss", "bind_adversary"]
+
+
+def bind_adversary(
+    loss,
+    adversary: TensorDictModuleBase | None,
+    *,
+    critic: TensorDictModuleBase,
+    alpha: float | AlphaSchedule | None,
+    delay_adversary: bool,
+) -> None:
+    """Registers a robust loss's adversary and binds its α owner (shared by the DDPG and TD3 losses).
+
+    A :class:`~torchrl_robust.VertexAdversaryModule` must be built on ``critic`` and is kept out of the
+    registered submodules (as TorchRL keeps the critic: its parameters live in the loss's params); an
+    adversary network is made functional with a target copy. ``alpha=None`` takes the vertex module's
+    schedule (or 0.1 with a network, 0 without an adversary); the vertex module always reads the
+    loss's schedule afterwards.
+    """
+    name = type(loss).__name__
+    loss.__dict__["vertex_adversary"] = None
+    if isinstance(adversary, VertexAdversaryModule):
+        if adversary.critic is not critic:
+            raise ValueError(
+                f"the VertexAdversaryModule must be built on the same critic object that {name} trains "
+                "(the first one, if a list), so that the loss can load target parameters into it: "
+                "VertexAdversaryModule(critic, action_spec, ...)."
+            )
+        loss.__dict__["vertex_adversary"] = adversary
+    elif adversary is not None:
+        loss.convert_to_functional(adversary, "adversary_network", create_target_params=delay_adversary)
+    elif alpha is not None and float(alpha) != 0:
+        raise ValueError(
+            f"{name}(alpha={alpha}) got no adversary: pass adversary= (a VertexAdversaryModule or an "
+            "adversary actor), or alpha=0 for the nominal loss."
+        )
+    vertex = loss.vertex_adversary
+    if isinstance(alpha, AlphaSchedule):
+        loss.alpha_schedule = alpha
+    elif vertex is not None:
+        loss.alpha_schedule = vertex.alpha_schedule
+        if alpha is not None:
+            loss.alpha = alpha  # the shared owner's value
+    else:
+        loss.alpha_schedule = as_alpha_schedule(0.0 if adversary is None else 0.1 if alpha is None else alpha)
+    if vertex is not None:
+        vertex.alpha = loss.alpha_schedule  # the search mixes with the loss's α, always
 
 
 class RobustDDPGLoss(AlphaReader, DDPGLoss):
@@ -169,37 +215,7 @@ class RobustDDPGLoss(AlphaReader, DDPGLoss):
         # adversary network registered below refreshes them (convert_to_functional).
         self._set_in_keys()
         self.delay_adversary = delay_adversary
-        # Kept out of the registered submodules (as DDPGLoss does with value_network):
-        # the vertex module holds the critic, whose parameters live in value_network_params.
-        self.__dict__["vertex_adversary"] = None
-        if isinstance(adversary, VertexAdversaryModule):
-            if adversary.critic is not value_network:
-                raise ValueError(
-                    "the VertexAdversaryModule must be built on the same critic object as "
-                    "value_network, so that the loss can load target parameters into it: "
-                    "VertexAdversaryModule(value_network, action_spec, ...)."
-                )
-            self.__dict__["vertex_adversary"] = adversary
-        elif adversary is not None:
-            self.convert_to_functional(adversary, "adversary_network", create_target_params=delay_adversary)
-        elif alpha is not None and float(alpha) != 0:
-            raise ValueError(
-                f"RobustDDPGLoss(alpha={alpha}) got no adversary: pass adversary= (a "
-                "VertexAdversaryModule or an adversary actor), or alpha=0 for plain DDPG."
-            )
-        vertex = self.vertex_adversary
-        if isinstance(alpha, AlphaSchedule):
-            self.alpha_schedule = alpha
-        elif vertex is not None:
-            self.alpha_schedule = vertex.alpha_schedule
-            if alpha is not None:
-                self.alpha = alpha  # the shared owner's value
-        else:
-            self.alpha_schedule = as_alpha_schedule(
-                0.0 if adversary is None else 0.1 if alpha is None else alpha
-            )
-        if vertex is not None:
-            vertex.alpha = self.alpha_schedule  # the search mixes with the loss's α, always
+        bind_adversary(self, adversary, critic=value_network, alpha=alpha, delay_adversary=delay_adversary)
 
     # ------------------------------------------------------------------ config
 

@@ -14,11 +14,11 @@ from torchrl.objectives import TD3Loss
 from torchrl.objectives.utils import _cache_values, _vmap_func, distance_loss
 
 from torchrl_robust._specs import bounded_action_spec
-from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule, as_alpha_schedule
+from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss
-from torchrl_robust.objectives.robust_ddpg import RobustDDPGLoss
+from torchrl_robust.objectives.robust_ddpg import RobustDDPGLoss, bind_adversary
 
 __all__ = ["ARTD3AdversaryLoss", "RobustTD3Loss", "action_spec_of"]
 
@@ -248,38 +248,12 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
                 delattr(self, name)
                 self.register_buffer(name, value.detach().clone().to(self.max_action))
         self.delay_adversary = delay_adversary
-        # Kept out of the registered submodules (as the DDPG loss does): the vertex module
-        # holds the critic, whose parameters live in qvalue_network_params.
-        self.__dict__["vertex_adversary"] = None
         self.__dict__["_target_vertex_search"] = None
-        if isinstance(adversary, VertexAdversaryModule):
-            if adversary.critic is not self.qvalue_network:
-                raise ValueError(
-                    "the VertexAdversaryModule must be built on the same critic object as "
-                    "qvalue_network (the first one, if a list), so that the loss can load Q1's and "
-                    "the target critics' parameters into it: VertexAdversaryModule(critic, spec, ...)."
-                )
-            self.__dict__["vertex_adversary"] = adversary
-        elif adversary is not None:
-            self.convert_to_functional(adversary, "adversary_network", create_target_params=delay_adversary)
-        elif alpha is not None and float(alpha) != 0:
-            raise ValueError(
-                f"RobustTD3Loss(alpha={alpha}) got no adversary: pass adversary= (a "
-                "VertexAdversaryModule or an adversary actor), or alpha=0 for plain TD3."
-            )
+        bind_adversary(
+            self, adversary, critic=self.qvalue_network, alpha=alpha, delay_adversary=delay_adversary
+        )
         vertex = self.vertex_adversary
-        if isinstance(alpha, AlphaSchedule):
-            self.alpha_schedule = alpha
-        elif vertex is not None:
-            self.alpha_schedule = vertex.alpha_schedule
-            if alpha is not None:
-                self.alpha = alpha  # the shared owner's value
-        else:
-            self.alpha_schedule = as_alpha_schedule(
-                0.0 if adversary is None else 0.1 if alpha is None else alpha
-            )
         if vertex is not None:
-            vertex.alpha = self.alpha_schedule  # the search mixes with the loss's α, always
             self.__dict__["_target_vertex_search"] = self._make_target_search(vertex)
         self.tie_qvalue_network = tie_qvalue_network
         if tie_qvalue_network:
