@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING, DictConfig, OmegaConf
+from omegaconf import MISSING, DictConfig, OmegaConf, open_dict
 
 __all__ = [
     "ALGO_CONFIGS",
@@ -521,7 +521,7 @@ def to_config(cfg: Config | DictConfig | dict) -> Config:
             raise ValueError(f"algo.name={name!r} is not one of {sorted(ALGO_CONFIGS)}.")
         schema = ALGO_CONFIGS[name]
         cfg = cfg.copy()
-        with _open(cfg):
+        with open_dict(cfg):
             for key in _LEGACY_ALGO_FIELDS:
                 if key in cfg.algo and key not in schema.__dataclass_fields__:
                     del cfg.algo[key]
@@ -553,12 +553,6 @@ def _unknown_keys(node: DictConfig, prefix: str = "") -> list[str]:
         if isinstance(child, DictConfig) and not child._is_missing() and not child._is_none():
             found.extend(_unknown_keys(child, f"{prefix}{key}."))
     return found
-
-
-def _open(cfg: DictConfig):
-    from omegaconf import open_dict
-
-    return open_dict(cfg)
 
 
 def config_to_dict(cfg: Config | DictConfig) -> dict[str, Any]:

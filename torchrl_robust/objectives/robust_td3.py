@@ -303,7 +303,7 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         out = super()._apply(fn, *args, **kwargs)
         for search in (self.__dict__.get("vertex_adversary"), self.__dict__.get("_target_vertex_search")):
             if search is not None:
-                search.low, search.high = fn(search.low), fn(search.high)
+                search._apply(fn, recurse=False)  # its own buffers (the box), as the DDPG loss does
         if self.__dict__.get("tie_qvalue_network"):
             self._tie_qvalue_network()
         return out
