@@ -15,7 +15,7 @@ from omegaconf import DictConfig
 
 from torchrl_robust.config import register_configs, to_config
 from torchrl_robust.evaluation.job import run_grid_job
-from torchrl_robust.trainers import train
+from torchrl_robust.trainers import train, train_seeds
 
 register_configs()
 
@@ -29,6 +29,19 @@ def main(cfg: DictConfig) -> dict:
         done = "already evaluated (resume)" if payload.get("reused") else f"evaluated in {seconds:.1f} s"
         print(f"[torchrl_robust] {len(payload['runs'])} run(s) {done} -> {run_dir}/grid.json")
         return payload
+    if cfg.seeds:
+        # one seed-vectorised job: seed s fills <run dir>/seed-<s>/ as a single run would
+        results = train_seeds(to_config(cfg), run_dir)
+        for result in results:
+            print(
+                f"[torchrl_robust] {result['status']}: {result['algo']} seed {result['seed']}, "
+                f"{result['frames']} frames, eval return {result['final_eval_return']}"
+            )
+        per_seed = results[0]["sec_per_1k_steps"]
+        print(f"[torchrl_robust] {len(results)} seeds, {per_seed:.2f} s/1k steps per seed -> {run_dir}")
+        if any(r["status"] != "complete" for r in results):
+            sys.exit(130)
+        return {"runs": results}
     result = train(cfg, run_dir)
     print(
         f"[torchrl_robust] {result['status']}: {result['algo']} on {result['env']}, "

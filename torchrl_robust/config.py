@@ -422,6 +422,10 @@ class Config:
         alpha: the NR-MDP α used to train (AR/EAR-DDPG) and to attack at evaluation
             (all algorithms, DDPG included).
         seed: seeds torch, numpy, python and the envs.
+        seeds: train these seeds of the configuration in one process instead of ``seed``
+            (seed-vectorised: ``S`` envs, the ``S`` networks stacked, one batched update;
+            see :mod:`torchrl_robust.trainers.seed_stack`). Seed ``s`` writes an ordinary run
+            folder ``<run dir>/seed-<s>/``, the one a single run with ``seed=s`` would fill.
         device: ``cpu``, ``cuda`` or ``auto`` (cuda when available).
         resume: continue from the run directory's last checkpoint if there is one.
         threads: torch intra-op threads (``0``: leave torch's default).
@@ -434,6 +438,7 @@ class Config:
 
     alpha: float = 0.1
     seed: int = 0
+    seeds: list[int] | None = None
     device: Device = Device.cpu
     resume: bool = True
     threads: int = 1
@@ -778,6 +783,19 @@ def validate_config(cfg: Config) -> None:
             f"{algo.curriculum_every} must be positive with algo.alpha_curriculum=true."
         )
     _validate_grid(cfg.grid)
+    if cfg.seeds is not None:
+        seeds = list(cfg.seeds)
+        if not seeds or len(set(seeds)) != len(seeds) or any(s < 0 for s in seeds):
+            raise ValueError(
+                f"seeds={seeds} must be a non-empty list of distinct non-negative seeds: e.g. seeds=[0,1,2,3]"
+            )
+        if cfg.env.obs_norm:
+            raise ValueError(
+                "seeds=[...] with env.obs_norm=true is not supported: each seed would need its own "
+                "observation statistics; train those seeds as single runs (seed=<s>), or env.obs_norm=false."
+            )
+        if cfg.compile != "none":
+            raise ValueError(f"seeds=[...] with compile={cfg.compile!r} is not supported: use compile=none.")
     for key in ("init_random_frames", "eval_every"):
         if getattr(cfg.train, key) < 0:
             raise ValueError(f"train.{key}={getattr(cfg.train, key)} must be >= 0.")

@@ -210,10 +210,22 @@ def evaluation_records(sweep_dir: str | Path) -> list[dict[str, Any]]:
     return [{**rec, "job": job.name} for job, run in runs for rec in _run_records(run)]
 
 
+def run_dirs_of(job_dir: str | Path) -> list[Path]:
+    """The run folders of a training job: itself, or a seed-stacked job's ``seed-<s>/`` folders."""
+    job_dir = Path(job_dir)
+    seeds = sorted(p.parent for p in job_dir.glob("seed-*/config.yaml"))
+    return seeds or [job_dir]
+
+
 def training_records(sweep_dir: str | Path) -> list[dict[str, Any]]:
-    """Each training job's ``result.json``, ``run_dir`` set to its job folder (jobs without one skipped)."""
+    """Each training run's ``result.json``, ``run_dir`` set to its folder (runs without one skipped).
+
+    A seed-stacked job (``seeds=[...]``) gives one record per seed, from its ``seed-<s>/`` folder,
+    exactly as ``S`` single-seed jobs would.
+    """
     return [
-        {**result, "run_dir": str(job)}
+        {**result, "run_dir": str(run)}
         for job in job_dirs(sweep_dir)
-        if (result := read_result(job)) is not None
+        for run in run_dirs_of(job)
+        if (result := read_result(run)) is not None
     ]

@@ -14,6 +14,7 @@ from torchrl.modules import MLP
 
 from torchrl_robust._specs import bounded_action_spec
 from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule, as_alpha_schedule
+from torchrl_robust.modules.ensemble import num_seeds_of
 from torchrl_robust.modules.mixing import mix_actions
 
 __all__ = ["SEARCH_STRATEGIES", "VertexAdversaryModule"]
@@ -50,6 +51,12 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
       backward pass, any ``N``; an FGSM step in action space).
     - ``"auto"``: exhaustive up to ``auto_max_vertices`` vertices (default 256,
       i.e. ``N <= 8``: Hopper, Walker2d, HalfCheetah, Ant), sign beyond (Humanoid).
+
+    A :class:`~torchrl_robust.modules.ensemble.SeedEnsemble` critic (seed-vectorised
+    training) is searched for all seeds at once: inputs then carry the seed dimension
+    first, and seed ``i``'s states are searched on critic ``i`` only (exhaustive or
+    sign; the factored, low-rank and screened evaluators read one critic's weights and
+    are refused).
 
     The search never builds an autograd graph into the critic's parameters and
     its output carries no gradient. Ties go to the lowest vertex index, where
@@ -173,9 +180,19 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
         if not max_memory_mb > 0:
             raise ValueError(f"max_memory_mb={max_memory_mb} must be positive.")
         self.max_memory_mb = float(max_memory_mb)
-        self._bytes_per_pair = self._estimate_bytes_per_pair(critic)
-        can_factor = isinstance(getattr(critic, "module", None), MLP) and isinstance(
-            critic.module[0], nn.Linear
+        # S for a seed-stacked critic: the leading dimension is kept apart from the states
+        self.num_seeds = num_seeds_of(critic)
+        if self.num_seeds is not None and (factored or low_rank or screen is not None):
+            raise ValueError(
+                f"factored={factored}, low_rank={low_rank}, screen={screen!r}: these evaluators read one "
+                "critic's weights and do not apply to a SeedEnsemble critic; leave them at their defaults."
+            )
+        # per seed: the stacked critic's template has one seed's widths
+        self._bytes_per_pair = self._estimate_bytes_per_pair(getattr(critic, "template", critic))
+        can_factor = (
+            self.num_seeds is None
+            and isinstance(getattr(critic, "module", None), MLP)
+            and isinstance(critic.module[0], nn.Linear)
         )
         if factored and not can_factor:
             raise ValueError(
@@ -293,13 +310,23 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
             )
         action = tensordict.get(self.action_key)
         batch_shape = action.shape[:-1]
-        flat_action = action.detach().reshape(-1, self.action_dim)
+        # one row of states, (n,), or one per seed, (S, n), for a seed-stacked critic
+        lead = () if self.num_seeds is None else (self.num_seeds,)
+        if lead and (not batch_shape or batch_shape[0] != self.num_seeds):
+            raise ValueError(
+                f"the critic is a SeedEnsemble of {self.num_seeds} seeds but the action has batch shape "
+                f"{list(batch_shape)}: its leading dimension must be the seed dimension."
+            )
+        flat_action = action.detach().reshape(*lead, -1, self.action_dim)
         obs = tensordict.select(*self.observation_keys).detach()
         if not torch.compiler.is_compiling():  # data-dependent checks would break a compiled graph
             self._check_inputs(obs, flat_action)
-        obs = obs.reshape(-1) if obs.batch_dims else obs.unsqueeze(0)
-        if obs.batch_size[0] != flat_action.shape[0]:
-            obs = obs.expand(flat_action.shape[0])
+        if obs.batch_dims > len(lead):
+            obs = obs.reshape(*lead, -1)
+        else:
+            obs = obs.unsqueeze(len(lead))
+        if obs.batch_size[-1] != flat_action.shape[-2]:
+            obs = obs.expand(*lead, flat_action.shape[-2])
         if self.resolved_search == "exhaustive":
             adversary, value = self._exhaustive(obs, flat_action)
         else:
@@ -434,12 +461,13 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
 
     def _all_values(self, obs: TensorDictBase, action: torch.Tensor, vertices: torch.Tensor) -> torch.Tensor:
         """``Q(s, mix(a, v))`` for every state and vertex, ``(n, 2^N)``, in chunks under ``max_memory_mb``."""
-        n_states, n_vertices = action.shape[0], vertices.shape[0]
+        lead = action.shape[:-2]  # (S,) for a seed-stacked critic: every chunk spans all seeds
+        n_states, n_vertices = action.shape[-2], vertices.shape[0]
         factored = self._factored_evaluator(obs, action, vertices) if self.factored else None
-        pairs = max(1, int(self.max_memory_mb * 2**20) // self._bytes_per_pair)
+        pairs = max(1, int(self.max_memory_mb * 2**20) // (self._bytes_per_pair * lead.numel()))
         state_chunk = min(n_states, pairs)
         vertex_chunk = max(1, min(n_vertices, pairs // state_chunk))
-        out = torch.empty(n_states, n_vertices, device=action.device, dtype=action.dtype)
+        out = torch.empty(*lead, n_states, n_vertices, device=action.device, dtype=action.dtype)
         for s0 in range(0, n_states, state_chunk):
             s1 = min(s0 + state_chunk, n_states)
             for v0 in range(0, n_vertices, vertex_chunk):
@@ -447,9 +475,11 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
                 if factored is not None:
                     out[s0:s1, v0:v1] = factored(s0, s1, v0, v1)
                 else:
-                    mixed = mix_actions(action[s0:s1].unsqueeze(-2), vertices[v0:v1], self._alpha)
-                    out[s0:s1, v0:v1] = self._critic_value(
-                        obs[s0:s1].unsqueeze(-1).expand(s1 - s0, v1 - v0), mixed
+                    chunk = action[..., s0:s1, :]
+                    mixed = mix_actions(chunk.unsqueeze(-2), vertices[v0:v1], self._alpha)
+                    states = obs[..., s0:s1]
+                    out[..., s0:s1, v0:v1] = self._critic_value(
+                        states.unsqueeze(-1).expand(*states.batch_size, v1 - v0), mixed
                     )
         return out
 

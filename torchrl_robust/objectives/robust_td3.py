@@ -15,6 +15,7 @@ from torchrl.objectives.utils import _cache_values, _vmap_func, distance_loss
 
 from torchrl_robust._specs import bounded_action_spec
 from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule
+from torchrl_robust.modules.ensemble import num_seeds_of
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss
@@ -39,7 +40,8 @@ def action_spec_of(actor: TensorDictModuleBase, action_key: NestedKey = "action"
         [2.0, 2.0, 2.0]
     """
     key = unravel_key(action_key)
-    for module in actor.modules():
+    # a SeedEnsemble's template (one seed's module) declares the spec; the stack does not
+    for module in getattr(actor, "template", actor).modules():
         spec = getattr(module, "spec", None)
         if isinstance(spec, Composite) and key in spec.keys(True, True):
             return bounded_action_spec(spec, key)
@@ -69,6 +71,8 @@ class _MinOfCritics(TensorDictModuleBase):
         self.out_keys = [value_key]
         self.value_key = value_key
         self.num_critics = num_critics
+        # a SeedEnsemble critic: the vertex search keeps the seed dimension apart
+        self.num_seeds = num_seeds_of(critic)
         self.__dict__["_vmap"] = _vmap_func(critic, **vmap_kwargs)
         self.__dict__["params"] = None
 

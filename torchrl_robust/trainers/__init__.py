@@ -19,6 +19,7 @@ from torchrl_robust.trainers.factories import (
 )
 from torchrl_robust.trainers.metrics import MetricsLogger
 from torchrl_robust.trainers.runs import load_run
+from torchrl_robust.trainers.seed_stack import SeedStackTrainer, train_seeds
 from torchrl_robust.trainers.trainer import RunState, train, training_alpha
 
 __all__ = [
@@ -26,6 +27,7 @@ __all__ = [
     "CheckpointManager",
     "MetricsLogger",
     "RunState",
+    "SeedStackTrainer",
     "UpdateSchedule",
     "attack_drop",
     "critic_calibration",
@@ -44,5 +46,6 @@ __all__ = [
     "observation_norm",
     "run_episodes",
     "train",
+    "train_seeds",
     "training_alpha",
 ]

@@ -27,6 +27,8 @@ class MetricsLogger:
         mode: wandb mode; ``None`` takes ``WANDB_MODE`` or falls back to ``"offline"``.
         resume_step: the frame count the run (re)starts from: rows after it, left by an
             interrupted attempt, are dropped (``0`` drops them all; ``None`` keeps the file).
+        name: the wandb run's display name.
+        concurrent: other loggers of this process stay open meanwhile (one wandb run each).
     """
 
     def __init__(
@@ -39,6 +41,7 @@ class MetricsLogger:
         mode: str | None = None,
         resume_step: int | None = None,
         name: str | None = None,
+        concurrent: bool = False,
     ) -> None:
         self.run_dir = Path(run_dir)
         self.backend = backend
@@ -65,6 +68,8 @@ class MetricsLogger:
                 name=name,
                 id=self._wandb_id(),
                 resume="allow",
+                # several runs open at once in one process (a seed-stacked job: one per seed)
+                reinit="create_new" if concurrent else "default",
                 settings=wandb.Settings(silent=True),
             )
 

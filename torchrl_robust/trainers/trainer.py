@@ -88,6 +88,101 @@ def training_alpha(cfg: Config, frames: int) -> float:
     return schedule.value
 
 
+def eval_seeds(cfg: Config) -> list[int]:
+    """A run's evaluation env seeds: the same at every evaluation, for nominal and attacked episodes."""
+    return [cfg.seed + 1_000_003 + e for e in range(cfg.train.eval_episodes)]
+
+
+def evaluate_run(cfg: Config, state: RunState, eval_env, agent) -> dict[str, float]:
+    """Nominal episodes, the critic's calibration on them, and the paired vertex attack at ``cfg.alpha``.
+
+    ``eval/q_bias`` (and ``_ratio``) compares the critic's ``Q(s, π(s))`` on the nominal
+    episodes' states with their realised discounted return in the update's reward units
+    (see :func:`~torchrl_robust.trainers.evaluation.critic_calibration`);
+    ``eval/attack_drop`` is the nominal minus the attacked return over the same seeds.
+    ``state``'s last-evaluation fields are updated; ``agent`` is one seed's (its ``attack``
+    searches its own critic).
+    """
+    s = state
+    seeds = eval_seeds(cfg)
+    nominal = run_episodes(eval_env, agent.actor, episodes=len(seeds), seeds=seeds, critic=agent.critic)
+    returns = [e.ret for e in nominal]
+    metrics = {"eval/return": float(np.mean(returns)), "eval/return_std": float(np.std(returns))}
+    metrics["eval/episode_length"] = float(np.mean([e.length for e in nominal]))
+    calibration = critic_calibration(nominal, gamma=cfg.optim.gamma, reward_scale=cfg.env.reward_scale)
+    metrics.update({f"eval/{k}": float(v) for k, v in calibration.items() if k != "states"})
+    s.last_eval, s.last_eval_std = metrics["eval/return"], metrics["eval/return_std"]
+    s.last_calibration = {k: float(v) for k, v in calibration.items()}
+    s.best_eval = max(s.best_eval, metrics["eval/return"])
+    if cfg.train.eval_adversary and cfg.alpha > 0:
+        agent.attack.alpha = cfg.alpha
+        attacked = run_episodes(
+            eval_env, agent.actor, episodes=len(seeds), seeds=seeds, alpha=cfg.alpha, adversary=agent.attack
+        )
+        metrics["eval/return_vertex_adversary"] = float(np.mean([e.ret for e in attacked]))
+        drop = attack_drop(nominal, attacked)
+        metrics.update({f"eval/{k}": float(v) for k, v in drop.items() if k != "episodes"})
+        s.last_eval_adversary = metrics["eval/return_vertex_adversary"]
+        s.last_attack_drop = {k: float(v) for k, v in drop.items()}
+    return metrics
+
+
+def run_result(
+    cfg: Config,
+    state: RunState,
+    status: str,
+    *,
+    run_info: dict[str, Any],
+    attack_search: str,
+    sec_per_1k_steps: float,
+    wall_time_s: float,
+    started_at: float,
+    resumed: dict[str, Any] | None,
+    device: torch.device,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """A run's ``result.json`` content, from its config and counters (one layout for every trainer)."""
+    s = state
+    calibration, drop = s.last_calibration, s.last_attack_drop
+    return {
+        "status": status,
+        "algo": cfg.algo.name,
+        "env": cfg.env.name,
+        "alpha": cfg.alpha,
+        "seed": cfg.seed,
+        **run_info,
+        "frames": s.frames,
+        "total_frames": cfg.train.total_frames,
+        "updates": {"critic": s.critic_updates, "actor": s.actor_updates, "adversary": s.adversary_updates},
+        "final_eval_return": s.last_eval,
+        "final_eval_return_std": s.last_eval_std,
+        "eval_episodes": cfg.train.eval_episodes,
+        "final_eval_return_vertex_adversary": s.last_eval_adversary,
+        # the critic's calibration and the attack's realised strength at the final evaluation
+        "final_q_bias": None if calibration is None else calibration["q_bias"],
+        "final_q_bias_ratio": None if calibration is None else calibration["q_bias_ratio"],
+        "final_q_mean": None if calibration is None else calibration["q_mean"],
+        "final_mc_return": None if calibration is None else calibration["mc_return"],
+        "final_attack_drop": None if drop is None else drop["attack_drop"],
+        "final_attack_drop_ci": None
+        if drop is None
+        else [drop["attack_drop_ci_low"], drop["attack_drop_ci_high"]],
+        "attack_search": attack_search,
+        "best_eval_return": None if s.best_eval == -math.inf else s.best_eval,
+        "wall_time_s": wall_time_s,  # this invocation (a resume restarts it)
+        "train_time_s": s.train_time,
+        "collect_time_s": s.collect_time,
+        "update_time_s": s.update_time,
+        "sec_per_1k_steps": sec_per_1k_steps,
+        "resumed": resumed,
+        "started_at": started_at,
+        "finished_at": time.time(),
+        "device": str(device),
+        "threads": torch.get_num_threads(),
+        **(extra or {}),
+    }
+
+
 def _seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)  # noqa: NPY002 - the global RNG other libraries draw from
@@ -206,6 +301,10 @@ class Trainer:
         self.env.set_seed(self.cfg.seed + self.state.frames)
         self.alpha.set_frames(self.state.frames)  # the curriculum's α at this frame
 
+    def latest_checkpoint(self) -> Path | None:
+        """The newest checkpoint folder, if any."""
+        return self.checkpoints.latest_path
+
     def save_checkpoint(self) -> Path:
         """Writes an atomic checkpoint with the replay buffer; returns its folder."""
         return self.checkpoints.save(self.state_dict(), self.state.frames, self.buffer)
@@ -240,8 +339,8 @@ class Trainer:
         total, out = self._compute_losses(sample, update_actor, update_adversary)
         if not torch.isfinite(total):
             # before any optimiser step: one Adam step on a NaN gradient makes every weight NaN
-            parts = {k: float(v) for k, v in out.items()}
-            latest = self.checkpoints.latest_path
+            parts = {k: v.tolist() for k, v in out.items()}  # a number, or one per seed
+            latest = self.latest_checkpoint()
             raise FloatingPointError(
                 f"non-finite loss at update {self.state.updates} (frame {self.state.frames}): {parts}. "
                 "The run stops before the optimiser step; its last good checkpoint "
@@ -277,45 +376,11 @@ class Trainer:
     # ------------------------------------------------------------------ evaluation
     def eval_seeds(self) -> list[int]:
         """The evaluation episodes' env seeds: the same at every evaluation, and for nominal and attacked."""
-        return [self.cfg.seed + 1_000_003 + e for e in range(self.cfg.train.eval_episodes)]
+        return eval_seeds(self.cfg)
 
     def run_evaluation(self) -> dict[str, float]:
-        """Nominal episodes, the critic's calibration on them, and the paired vertex attack at ``alpha``.
-
-        ``eval/q_bias`` (and ``_ratio``) compares the critic's ``Q(s, π(s))`` on the nominal
-        episodes' states with their realised discounted return in the update's reward units
-        (see :func:`~torchrl_robust.trainers.evaluation.critic_calibration`);
-        ``eval/attack_drop`` is the nominal minus the attacked return over the same seeds.
-        """
-        cfg, s = self.cfg, self.state
-        seeds = self.eval_seeds()
-        nominal = run_episodes(
-            self.eval_env, self.agent.actor, episodes=len(seeds), seeds=seeds, critic=self.agent.critic
-        )
-        returns = [e.ret for e in nominal]
-        metrics = {"eval/return": float(np.mean(returns)), "eval/return_std": float(np.std(returns))}
-        metrics["eval/episode_length"] = float(np.mean([e.length for e in nominal]))
-        calibration = critic_calibration(nominal, gamma=cfg.optim.gamma, reward_scale=cfg.env.reward_scale)
-        metrics.update({f"eval/{k}": float(v) for k, v in calibration.items() if k != "states"})
-        s.last_eval, s.last_eval_std = metrics["eval/return"], metrics["eval/return_std"]
-        s.last_calibration = {k: float(v) for k, v in calibration.items()}
-        s.best_eval = max(s.best_eval, metrics["eval/return"])
-        if cfg.train.eval_adversary and cfg.alpha > 0:
-            self.agent.attack.alpha = cfg.alpha
-            attacked = run_episodes(
-                self.eval_env,
-                self.agent.actor,
-                episodes=len(seeds),
-                seeds=seeds,
-                alpha=cfg.alpha,
-                adversary=self.agent.attack,
-            )
-            metrics["eval/return_vertex_adversary"] = float(np.mean([e.ret for e in attacked]))
-            drop = attack_drop(nominal, attacked)
-            metrics.update({f"eval/{k}": float(v) for k, v in drop.items() if k != "episodes"})
-            s.last_eval_adversary = metrics["eval/return_vertex_adversary"]
-            s.last_attack_drop = {k: float(v) for k, v in drop.items()}
-        return metrics
+        """Nominal episodes, the critic's calibration, the paired vertex attack (:func:`evaluate_run`)."""
+        return evaluate_run(self.cfg, self.state, self.eval_env, self.agent)
 
     # ------------------------------------------------------------------ loop
     def timing(self) -> dict[str, float]:
@@ -347,9 +412,17 @@ class Trainer:
         s.update_time += update_s
         s.train_time += collect_s + update_s
         if learning:
-            s.learn_frames += data.numel()
+            s.learn_frames += self.frames_of(data)
             s.learn_time += collect_s + update_s
         return learning
+
+    def frames_of(self, data: TensorDictBase) -> int:
+        """The frames one run collected in ``data`` (a seed-stacked job's batch holds every seed's)."""
+        return data.numel()
+
+    def progress(self, metrics: dict[str, float], key: str) -> float | None:
+        """The progress bar's number for ``key`` (a seed-stacked job shows the mean over its seeds)."""
+        return metrics.get(key)
 
     def _store_and_learn(self, data: TensorDictBase, collector) -> bool:
         cfg, s = self.cfg, self.state
@@ -404,18 +477,18 @@ class Trainer:
         try:
             for data in collector:
                 self.step(data, collector, tick)
-                pbar.update(data.numel())
+                pbar.update(self.frames_of(data))
                 if s.frames >= s.next_log or s.frames >= cfg.train.total_frames:
                     s.next_log = s.frames + cfg.train.log_every
                     metrics = self.train_metrics()
-                    if "train/episode_return" in metrics:
-                        postfix["train"] = round(metrics["train/episode_return"], 1)
+                    if (value := self.progress(metrics, "train/episode_return")) is not None:
+                        postfix["train"] = round(value, 1)
                     logger.log(s.frames, metrics)
                 # the final evaluation happens after the loop, once
                 if cfg.train.eval_every and s.next_eval <= s.frames < cfg.train.total_frames:
                     s.next_eval += cfg.train.eval_every
                     metrics = self.run_evaluation()
-                    postfix["eval"] = round(metrics["eval/return"], 1)
+                    postfix["eval"] = round(self.progress(metrics, "eval/return"), 1)
                     logger.log(s.frames, metrics)
                 pbar.set_postfix(postfix, refresh=False)
                 if s.frames >= s.next_checkpoint and s.frames < cfg.train.total_frames:
@@ -449,6 +522,11 @@ def train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any
 def _train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, Any]:
     cfg = to_config(cfg)
     validate_config(cfg)
+    if cfg.seeds is not None:
+        raise ValueError(
+            f"seeds={list(cfg.seeds)} trains several seeds in one job: call "
+            "torchrl_robust.trainers.train_seeds(cfg, job_dir) (run.py does), or set seed=<s> and seeds=null."
+        )
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     result_path = run_dir / "result.json"
@@ -510,47 +588,18 @@ def _train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, An
                 trainer.save_checkpoint()
     finally:
         logger.close()
-    s = trainer.state
-    result = {
-        "status": status,
-        "algo": cfg.algo.name,
-        "env": cfg.env.name,
-        "alpha": cfg.alpha,
-        "seed": cfg.seed,
-        **trainer.algorithm.run_info(trainer.agent.adversary),
-        "frames": s.frames,
-        "total_frames": cfg.train.total_frames,
-        "updates": {
-            "critic": s.critic_updates,
-            "actor": s.actor_updates,
-            "adversary": s.adversary_updates,
-        },
-        "final_eval_return": s.last_eval,
-        "final_eval_return_std": s.last_eval_std,
-        "eval_episodes": cfg.train.eval_episodes,
-        "final_eval_return_vertex_adversary": s.last_eval_adversary,
-        # the critic's calibration and the attack's realised strength at the final evaluation
-        "final_q_bias": None if s.last_calibration is None else s.last_calibration["q_bias"],
-        "final_q_bias_ratio": None if s.last_calibration is None else s.last_calibration["q_bias_ratio"],
-        "final_q_mean": None if s.last_calibration is None else s.last_calibration["q_mean"],
-        "final_mc_return": None if s.last_calibration is None else s.last_calibration["mc_return"],
-        "final_attack_drop": None if s.last_attack_drop is None else s.last_attack_drop["attack_drop"],
-        "final_attack_drop_ci": None
-        if s.last_attack_drop is None
-        else [s.last_attack_drop["attack_drop_ci_low"], s.last_attack_drop["attack_drop_ci_high"]],
-        "attack_search": trainer.agent.attack.resolved_search,
-        "best_eval_return": None if s.best_eval == -math.inf else s.best_eval,
-        "wall_time_s": time.perf_counter() - started,  # this invocation (a resume restarts it)
-        "train_time_s": s.train_time,
-        "collect_time_s": s.collect_time,
-        "update_time_s": s.update_time,
-        "sec_per_1k_steps": trainer.timing()["time/sec_per_1k_steps"],
-        "resumed": resumed,
-        "started_at": started_at,
-        "finished_at": time.time(),
-        "device": str(trainer.device),
-        "threads": torch.get_num_threads(),
-    }
+    result = run_result(
+        cfg,
+        trainer.state,
+        status,
+        run_info=trainer.algorithm.run_info(trainer.agent.adversary),
+        attack_search=trainer.agent.attack.resolved_search,
+        sec_per_1k_steps=trainer.timing()["time/sec_per_1k_steps"],
+        wall_time_s=time.perf_counter() - started,
+        started_at=started_at,
+        resumed=resumed,
+        device=trainer.device,
+    )
     if status == "complete":
         _write_json(result_path, result)
     return result
