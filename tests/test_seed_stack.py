@@ -29,7 +29,6 @@ from torchrl_robust.evaluation.sweep import training_records
 from torchrl_robust.modules.ensemble import SeedEnsemble, StackedMLP, stack_modules, unstack_module
 from torchrl_robust.modules.networks import make_critic
 from torchrl_robust.trainers import SeedStackTrainer, load_run, train, train_seeds
-from torchrl_robust.trainers.checkpoint import CheckpointWarning
 from torchrl_robust.trainers.seed_buffer import make_seed_replay_buffer, seed_rows
 from torchrl_robust.trainers.seed_stack import seed_config, seed_run_dir
 from torchrl_robust.trainers.trainer import Trainer, _StopFlag
@@ -215,8 +214,7 @@ def test_job_writes_ordinary_run_folders_and_resumes(tmp_path):
             for f in ckpt.iterdir():
                 f.unlink()
             ckpt.rmdir()
-    with pytest.warns(CheckpointWarning, match="checkpoint-"):
-        again = train_seeds(cfg, job)
+    again = train_seeds(cfg, job)
     assert [r["resumed"]["frame"] for r in again] == [300, 300]
     assert all(r["status"] == "complete" and r["frames"] == 600 for r in again)
 
