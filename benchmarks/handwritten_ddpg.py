@@ -16,11 +16,13 @@ import torch
 from torch import nn
 
 
-def _mlp(sizes, activation, out_activation=None):
+def _mlp(sizes, activation, out_activation=None, layer_norm=False):
     layers = []
     for i in range(len(sizes) - 1):
         layers.append(nn.Linear(sizes[i], sizes[i + 1]))
         if i < len(sizes) - 2:
+            if layer_norm:
+                layers.append(nn.LayerNorm(sizes[i + 1]))
             layers.append(activation())
     if out_activation is not None:
         layers.append(out_activation())
@@ -28,17 +30,29 @@ def _mlp(sizes, activation, out_activation=None):
 
 
 class HandwrittenDDPG:
-    """DDPG: actor 400-300 ReLU + tanh, critic 400-300 SiLU, Adam 1e-4 / 5e-4, batch 128, τ 0.005."""
+    """DDPG: actor ReLU + tanh, critic SiLU (400-300 by default), Adam 1e-4 / 5e-4, batch 128, τ 0.005.
 
-    def __init__(self, env_name: str, device: str = "cpu", compile: bool = False, warmup: int = 1000) -> None:
+    ``cells`` sets both networks' hidden widths and ``critic_layer_norm`` adds the trainer's
+    ``Linear → LayerNorm → activation`` critic layers, so the floor matches the case it is compared with.
+    """
+
+    def __init__(
+        self,
+        env_name: str,
+        device: str = "cpu",
+        compile: bool = False,
+        warmup: int = 1000,
+        cells: tuple[int, ...] = (400, 300),
+        critic_layer_norm: bool = False,
+    ) -> None:
         self.env = gym.make(env_name)
         obs_dim = self.env.observation_space.shape[0]
         act_dim = self.env.action_space.shape[0]
         self.low = torch.as_tensor(self.env.action_space.low, device=device)
         self.high = torch.as_tensor(self.env.action_space.high, device=device)
         self.device = device
-        self.actor = _mlp([obs_dim, 400, 300, act_dim], nn.ReLU, nn.Tanh).to(device)
-        self.critic = _mlp([obs_dim + act_dim, 400, 300, 1], nn.SiLU).to(device)
+        self.actor = _mlp([obs_dim, *cells, act_dim], nn.ReLU, nn.Tanh).to(device)
+        self.critic = _mlp([obs_dim + act_dim, *cells, 1], nn.SiLU, layer_norm=critic_layer_norm).to(device)
         self.actor_t, self.critic_t = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
         self.opt_a = torch.optim.Adam(self.actor.parameters(), lr=1e-4)
         self.opt_c = torch.optim.Adam(self.critic.parameters(), lr=5e-4)

@@ -11,6 +11,14 @@ alike. A hand-written PyTorch DDPG loop with the same nets, batch and optimiser
 (median and range over rounds), ratios to AR-DDPG(1:1, extra) and to DDPG, and
 the update share; writes the same as JSON.
 
+A case is ``<name>[@<cells>][/s<S>]``: ``ddpg@64-64`` is DDPG with 64-64 networks (the floor's
+too: ``floor@64-64``), ``ear@64-64/s8`` is EAR-DDPG with 8 seeds stacked in one process
+(``seeds=[0..7]``, :mod:`torchrl_robust.trainers.seed_stack`). A stacked case's seconds per
+1,000 steps are per job step (one step of every seed); ``seed-steps/s`` counts ``S`` per step,
+and ``gain`` is that over the single-seed case of the same algorithm and size. ``--suite seeds``
+times the throughput table of ``benchmarks/README.md`` (64-64 single, floor, S = 1, 4, 8; and
+400-300 single and floor).
+
 ``--compile default|reduce-overhead`` adds a compiled twin of every case (``<case>+compiled``:
 the trainer's ``compile=<mode>``, ``torch.compile`` of the hand-written update for the
 floor), timed in the same rounds, with its ratio to the eager case; ``reduce-overhead``
@@ -23,6 +31,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import statistics
 import tempfile
 import time
@@ -35,6 +44,7 @@ import torch
 from handwritten_ddpg import HandwrittenDDPG
 
 from torchrl_robust.config import compose_config
+from torchrl_robust.trainers.seed_stack import SeedStackTrainer
 from torchrl_robust.trainers.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,18 +59,55 @@ CASES = {
 }
 
 
+SUITES = {
+    "seeds": [
+        "ddpg@64-64", "floor@64-64", "ddpg@64-64/s1", "ddpg@64-64/s4", "ddpg@64-64/s8",
+        "ear@64-64", "ear@64-64/s1", "ear@64-64/s4", "ear@64-64/s8", "ddpg", "floor",
+    ],
+}  # fmt: skip
+
+
+def parse_case(spec: str) -> tuple[str, tuple[int, ...] | None, int | None]:
+    """``"ear@64-64/s8"`` -> ``("ear", (64, 64), 8)``; size and seeds are optional."""
+    rest, _, seeds = spec.partition("/s")
+    name, _, cells = rest.partition("@")
+    return name, tuple(int(c) for c in cells.split("-")) if cells else None, int(seeds) if seeds else None
+
+
+def _single(spec: str) -> str:
+    """The single-seed case a stacked case is compared with (``ear@64-64/s8`` -> ``ear@64-64``)."""
+    return spec.partition("/s")[0]
+
+
 def _twin(reference: str, case: str) -> str:
-    """``reference`` in the mode of ``case``: ``ddpg`` for ``ear``, ``ddpg+compiled`` for ``ear+compiled``."""
-    return reference + case[len(case.partition("+")[0]) :]
+    """``reference`` at the size, seeds and mode of ``case``: ``ddpg@64-64/s8`` for ``ear@64-64/s8``."""
+    kind = re.match(r"[a-z0-9_]+", case).group(0)
+    return reference + case[len(kind) :]
 
 
 class TrainerCase:
     """A real trainer advanced a few learning frames at a time."""
 
-    def __init__(self, overrides: list[str], args, workdir: Path, compile_mode: str = "none") -> None:
+    def __init__(
+        self,
+        overrides: list[str],
+        args,
+        workdir: Path,
+        compile_mode: str = "none",
+        cells: tuple[int, ...] | None = None,
+        seeds: int | None = None,
+    ) -> None:
+        sized = []
+        if cells:
+            widths = "[" + ",".join(map(str, cells)) + "]"
+            sized = [f"network.actor_cells={widths}", f"network.critic_cells={widths}"]
+        if seeds:
+            sized.append(f"seeds=[{','.join(map(str, range(seeds)))}]")
+        self.num_seeds = seeds or 1
         cfg = compose_config(
             [
                 *overrides,
+                *sized,
                 f"compile={compile_mode}",
                 f"env={args.env}",
                 f"device={args.device}",
@@ -72,7 +119,7 @@ class TrainerCase:
                 *args.override,
             ]
         )
-        self.trainer = Trainer(cfg, workdir)
+        self.trainer = SeedStackTrainer(cfg, workdir) if seeds else Trainer(cfg, workdir)
         self.collector = self.trainer.make_collector()
         self.batches = iter(self.collector)
         # fill the buffer and run the first updates before any timing
@@ -99,7 +146,8 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=1000, help="random frames before timing")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--cases", default=",".join([*CASES, "floor"]))
+    parser.add_argument("--cases", default=",".join([*CASES, "floor"]), help="<name>[@<cells>][/s<S>], ...")
+    parser.add_argument("--suite", choices=sorted(SUITES), default=None, help="a named set of cases")
     parser.add_argument(
         "--compile",
         default="none",
@@ -110,8 +158,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="JSON output path")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    base_names = args.cases.split(",")
-    unknown = [n for n in base_names if n != "floor" and n not in CASES]
+    base_names = SUITES[args.suite] if args.suite else args.cases.split(",")
+    unknown = [n for n in base_names if parse_case(n)[0] != "floor" and parse_case(n)[0] not in CASES]
     if unknown:
         parser.error(f"unknown case(s) {unknown}; choose from {[*CASES, 'floor']}")
     compiled = args.compile != "none"
@@ -121,12 +169,22 @@ def main() -> None:
     for name in names:
         base, _, twin = name.partition("+")
         mode = args.compile if twin else "none"
-        if base == "floor":
+        kind, cells, seeds = parse_case(base)
+        if kind == "floor":
+            # the trainer's critic at that size (the config default decides the LayerNorm)
+            layer_norm = compose_config(list(args.override)).network.critic_layer_norm
             cases[name] = HandwrittenDDPG(
-                args.env, device=args.device, compile=mode != "none", warmup=args.warmup
+                args.env,
+                device=args.device,
+                compile=mode != "none",
+                warmup=args.warmup,
+                cells=cells or (400, 300),
+                critic_layer_norm=layer_norm,
             )
         else:
-            cases[name] = TrainerCase(CASES[base], args, work / name, compile_mode=mode)
+            cases[name] = TrainerCase(
+                CASES[kind], args, work / name.replace("/", "_"), compile_mode=mode, cells=cells, seeds=seeds
+            )
     times = {n: [] for n in names}
     update_share = {n: [] for n in names}
     for _ in range(args.rounds):
@@ -137,11 +195,25 @@ def main() -> None:
     for case in cases.values():
         case.close()
     median = {n: statistics.median(v) for n, v in times.items()}
+    seeds_of = {n: getattr(cases[n], "num_seeds", 1) for n in names}
+    seed_steps = {n: 1000 * seeds_of[n] / median[n] for n in names}
     rows = []
     for n in names:
+        single = _single(n.partition("+")[0]) + n[len(n.partition("+")[0]) :]
+        size = parse_case(n.partition("+")[0])[1]
+        floor = "floor" + (f"@{'-'.join(map(str, size))}" if size else "") + n[len(n.partition("+")[0]) :]
         rows.append(
             {
                 "case": n,
+                "seeds": seeds_of[n],
+                "seed_steps_per_s": seed_steps[n],
+                "gain_over_single_seed": seed_steps[n] / seed_steps[single]
+                if "/s" in n and single in seed_steps
+                else None,
+                # the floor is one seed: compared with single-seed cases only
+                "ratio_to_floor": median[n] / median[floor]
+                if floor in median and floor != n and "/s" not in n
+                else None,
                 "sec_per_1k_median": median[n],
                 "sec_per_1k_min": min(times[n]),
                 "sec_per_1k_max": max(times[n]),
@@ -172,17 +244,21 @@ def main() -> None:
         f"{args.rounds} rounds x {args.frames_per_round} frames"
     )
     print(
-        f"{'case':22s} {'s/1k med':>9s} {'range':>15s} {'/AR1:1':>7s} {'/DDPG':>7s} {'update':>7s}"
-        + (f" {'/eager':>7s}" if compiled else "")
+        f"{'case':22s} {'s/1k med':>9s} {'range':>15s} {'/AR1:1':>7s} {'/DDPG':>7s} {'/floor':>7s}"
+        f" {'update':>7s} {'seed-steps/s':>12s} {'gain':>6s}" + (f" {'/eager':>7s}" if compiled else "")
     )
+
+    def fmt(x):
+        return f"{x:.2f}" if x else "-"
+
     for r in rows:
-        ar = f"{r['ratio_to_ar_1_extra']:.2f}" if r["ratio_to_ar_1_extra"] else "-"
-        dd = f"{r['ratio_to_ddpg']:.2f}" if r["ratio_to_ddpg"] else "-"
-        eager = f"{r['ratio_to_eager']:.2f}" if r["ratio_to_eager"] else "-"
         print(
             f"{r['case']:22s} {r['sec_per_1k_median']:9.2f} "
             f"{r['sec_per_1k_min']:7.2f}-{r['sec_per_1k_max']:<7.2f}"
-            f" {ar:>7s} {dd:>7s} {r['update_share']:7.0%}" + (f" {eager:>7s}" if compiled else "")
+            f" {fmt(r['ratio_to_ar_1_extra']):>7s} {fmt(r['ratio_to_ddpg']):>7s}"
+            f" {fmt(r['ratio_to_floor']):>7s}"
+            f" {r['update_share']:7.0%} {r['seed_steps_per_s']:12.0f} {fmt(r['gain_over_single_seed']):>6s}"
+            + (f" {fmt(r['ratio_to_eager']):>7s}" if compiled else "")
         )
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

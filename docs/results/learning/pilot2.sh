@@ -15,16 +15,16 @@ export WANDB_MODE="${WANDB_MODE:-disabled}"
 stage="${1:-all}"
 COMMON=(env=Hopper-v4 alpha=0.1 "network.actor_cells=[64,64]" "network.critic_cells=[64,64]"
         train.total_frames=200000 train.eval_every=50000 train.checkpoint_every=50000
-        train.eval_episodes=10 logger=csv threads=1 seed=0,1,2)
+        train.eval_episodes=10 logger=csv threads=1 "seeds=[0,1,2]")
 
 if [[ $stage == train || $stage == all ]]; then
-  python run.py -m "${COMMON[@]}" algo=ear_ddpg network.critic_layer_norm=true "hydra.sweep.dir=$OUT/ear_ddpg_ln" \
-    'hydra.sweep.subdir=seed-${seed}' &
-  python run.py -m "${COMMON[@]}" algo=td3 network.critic_layer_norm=true "hydra.sweep.dir=$OUT/td3_ln" \
-    'hydra.sweep.subdir=seed-${seed}' &
-  python run.py -m "${COMMON[@]}" algo=td3 network.critic_layer_norm=false env.reward_scale=1.0 \
+  # one seed-stacked job per variant (seeds=[0,1,2]: the 3 seeds in one process, issue 15), 3 jobs side by
+  # side; seed s of variant v lands in $OUT/v/seed-s/, as a single run with seed=s would
+  python run.py "${COMMON[@]}" algo=ear_ddpg network.critic_layer_norm=true "hydra.run.dir=$OUT/ear_ddpg_ln" &
+  python run.py "${COMMON[@]}" algo=td3 network.critic_layer_norm=true "hydra.run.dir=$OUT/td3_ln" &
+  python run.py "${COMMON[@]}" algo=td3 network.critic_layer_norm=false env.reward_scale=1.0 \
     optim.actor_lr=3e-4 optim.critic_lr=3e-4 optim.batch_size=256 train.init_random_frames=25000 \
-    "hydra.sweep.dir=$OUT/td3_fujimoto" 'hydra.sweep.subdir=seed-${seed}' &
+    "hydra.run.dir=$OUT/td3_fujimoto" &
   wait
 fi
 
