@@ -69,7 +69,11 @@ def test_every_run_py_command_in_the_readme_composes(tmp_path):
         args = shlex.split(re.sub(r"<[^>]+>", str(tmp_path), command))[2:]
         overrides = [a for a in args if a != "-m"]
         # a multirun's comma lists: compose the first value of each
-        overrides = [o.split(",")[0] if "=" in o and not o.startswith("hydra") else o for o in overrides]
+        # (a comma inside [...] is a list's, not the sweep's: seeds=[0,1,2])
+        sweep_comma = r",(?![^\[]*\])"
+        overrides = [
+            re.split(sweep_comma, o)[0] if "=" in o and not o.startswith("hydra") else o for o in overrides
+        ]
         with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
             cfg = compose("config", overrides=overrides, return_hydra_config=True)
         validate_config(to_config({k: v for k, v in cfg.items() if k != "hydra"}))

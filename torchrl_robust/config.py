@@ -794,8 +794,6 @@ def validate_config(cfg: Config) -> None:
                 "seeds=[...] with env.obs_norm=true is not supported: each seed would need its own "
                 "observation statistics; train those seeds as single runs (seed=<s>), or env.obs_norm=false."
             )
-        if cfg.compile != "none":
-            raise ValueError(f"seeds=[...] with compile={cfg.compile!r} is not supported: use compile=none.")
     for key in ("init_random_frames", "eval_every"):
         if getattr(cfg.train, key) < 0:
             raise ValueError(f"train.{key}={getattr(cfg.train, key)} must be >= 0.")

@@ -1,7 +1,14 @@
-"""Losses: the robust DDPG and TD3 actor/critic losses and the AR adversary losses."""
+"""Losses: the robust DDPG and TD3 actor/critic losses, the AR adversary losses, the target update."""
 
 from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss
 from torchrl_robust.objectives.robust_ddpg import RobustDDPGLoss
 from torchrl_robust.objectives.robust_td3 import ARTD3AdversaryLoss, RobustTD3Loss
+from torchrl_robust.objectives.target_update import ForeachSoftUpdate
 
-__all__ = ["ARDDPGAdversaryLoss", "ARTD3AdversaryLoss", "RobustDDPGLoss", "RobustTD3Loss"]
+__all__ = [
+    "ARDDPGAdversaryLoss",
+    "ARTD3AdversaryLoss",
+    "ForeachSoftUpdate",
+    "RobustDDPGLoss",
+    "RobustTD3Loss",
+]

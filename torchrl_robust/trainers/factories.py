@@ -13,9 +13,11 @@ from dataclasses import dataclass
 from functools import partial
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.data import Bounded, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data.replay_buffers.samplers import RandomSampler
 from torchrl.envs import (
     Compose,
     DoubleToFloat,
@@ -38,6 +40,7 @@ from torchrl_robust.modules.alpha import AlphaSchedule
 from torchrl_robust.modules.networks import make_actor, make_critic
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 from torchrl_robust.objectives import RobustDDPGLoss
+from torchrl_robust.trainers.seed_buffer import PerSeedSampler
 
 __all__ = [
     "Agent",
@@ -53,6 +56,7 @@ __all__ = [
     "mix_transform",
     "observation_norm",
     "resolve_device",
+    "sample_batch",
 ]
 
 
@@ -261,17 +265,40 @@ def make_optimisers(
 ) -> dict[str, torch.optim.Optimizer]:
     """Adam per network (critic with its weight decay; the adversary network where one is learned).
 
+    Fused Adam (one kernel over all of a network's tensors; same update as the default
+    for-loop one to float rounding): a 64-64 critic's step takes 0.11 ms instead of 0.39 ms on
+    this 2-core CPU (``benchmarks/README.md``, throughput levers).
+
     The critic's parameters are ``algorithm.critic_parameters(agent.critic, loss)``: the
     module's own for DDPG-style losses, the loss's twin critics for TD3 (pass ``loss``).
     """
     algorithm = algorithm or make_algorithm(cfg.algo)
     critic_params = algorithm.critic_parameters(agent.critic, loss)
+    adam = partial(torch.optim.Adam, fused=True)
     opts = {
-        "actor": torch.optim.Adam(agent.actor.parameters(), lr=cfg.optim.actor_lr),
-        "critic": torch.optim.Adam(
-            critic_params, lr=cfg.optim.critic_lr, weight_decay=cfg.optim.critic_weight_decay
-        ),
+        "actor": adam(agent.actor.parameters(), lr=cfg.optim.actor_lr),
+        "critic": adam(critic_params, lr=cfg.optim.critic_lr, weight_decay=cfg.optim.critic_weight_decay),
     }
     if algorithm.learned_adversary:
-        opts["adversary"] = torch.optim.Adam(agent.adversary.parameters(), lr=cfg.optim.adversary_lr)
+        opts["adversary"] = adam(agent.adversary.parameters(), lr=cfg.optim.adversary_lr)
     return opts
+
+
+def sample_batch(buffer: TensorDictReplayBuffer) -> TensorDictBase:
+    """A uniform batch (with replacement) read straight from the buffer's storage.
+
+    What ``buffer.sample()`` returns for a ``RandomSampler`` (TorchRL's default) or a
+    :class:`~torchrl_robust.trainers.seed_buffer.PerSeedSampler` buffer without transforms,
+    minus the per-call bookkeeping (locks, the ``index`` entry, transform hooks): 0.12 ms
+    instead of 0.27 ms for a batch of 128 on this CPU. Any other buffer goes through
+    ``buffer.sample()``.
+    """
+    sampler = buffer.sampler
+    if len(buffer.transform) or not isinstance(sampler, (RandomSampler, PerSeedSampler)):
+        return buffer.sample()
+    storage = buffer.storage
+    if isinstance(sampler, PerSeedSampler):
+        index, _ = sampler.sample(storage, buffer.batch_size)
+    else:
+        index = torch.randint(len(storage), (buffer.batch_size,))
+    return storage._storage[index]

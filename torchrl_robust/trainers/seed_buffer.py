@@ -29,7 +29,7 @@ class PerSeedSampler(Sampler):
         >>> from tensordict import TensorDict
         >>> rb = make_seed_replay_buffer(num_seeds=2, capacity=100, batch_size=4)
         >>> seed_of = torch.tensor([[0.0, 1.0]]).expand(10, 2)  # rows of 2 seeds
-        >>> rb.extend(TensorDict({"seed": seed_of.unsqueeze(-1)}, [10, 2]))
+        >>> _ = rb.extend(TensorDict({"seed": seed_of.unsqueeze(-1)}, [10, 2]))
         >>> batch = rb.sample()
         >>> batch.batch_size
         torch.Size([2, 4])

@@ -37,7 +37,6 @@ from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictParams
 from torchrl.envs.utils import ExplorationType, set_exploration_type
-from torchrl.objectives import SoftUpdate
 
 from torchrl_robust.algorithms import make_algorithm
 from torchrl_robust.config import (
@@ -51,6 +50,7 @@ from torchrl_robust.config import (
 from torchrl_robust.modules.ensemble import StackedMLP, stack_modules, unstack_module
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
+from torchrl_robust.objectives import ForeachSoftUpdate
 from torchrl_robust.trainers.checkpoint import CheckpointManager, get_rng_state, set_rng_state
 from torchrl_robust.trainers.factories import (
     Agent,
@@ -61,6 +61,7 @@ from torchrl_robust.trainers.factories import (
     make_losses,
     make_optimisers,
     resolve_device,
+    sample_batch,
 )
 from torchrl_robust.trainers.lock import RunLock
 from torchrl_robust.trainers.metrics import MetricsLogger
@@ -244,7 +245,7 @@ class SeedStackTrainer(Trainer):
             loss.load_state_dict(
                 self.slicer.join([x[index].state_dict() for x in singles], loss.state_dict(), dims)
             )
-        self.target_updater = SoftUpdate(self.loss, tau=cfg.optim.tau)
+        self.target_updater = ForeachSoftUpdate(self.loss, tau=cfg.optim.tau)
         self.optimisers = make_optimisers(cfg, self.agent, self.algorithm, loss=self.loss)
         self.buffer = make_seed_replay_buffer(S, cfg.optim.buffer_size, cfg.optim.batch_size)
         self.schedule = self.algorithm.update_schedule()
@@ -253,7 +254,11 @@ class SeedStackTrainer(Trainer):
         self.seed_states = [RunState() for _ in self.seeds]
         self.log_acc: dict[str, list[list[float]]] = {}
         self.last_sample: TensorDictBase | None = None
-        self._compute_losses = self._losses
+        self._compute_losses = (
+            self._losses
+            if cfg.compile == "none"
+            else torch.compile(self._losses, mode=None if cfg.compile == "default" else cfg.compile)
+        )
 
     def _seed_envs(self, seeds: list[int]) -> None:
         """Seeds copy ``i`` of the vector env with ``seeds[i]``, as a single run seeds its env."""
@@ -350,7 +355,7 @@ class SeedStackTrainer(Trainer):
             s.update_carry += cfg.train.utd_ratio * batch_frames
             n_updates, s.update_carry = int(s.update_carry), s.update_carry - int(s.update_carry)
             for _ in range(n_updates):
-                self.last_sample = self.buffer.sample().to(self.device)
+                self.last_sample = sample_batch(self.buffer).to(self.device)
                 for k, v in self.update(self.last_sample).items():
                     self.log_acc.setdefault(k, []).append(v.tolist())
             collector.update_policy_weights_()

@@ -18,7 +18,6 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl import timeit
 from torchrl.envs.utils import ExplorationType, set_exploration_type
-from torchrl.objectives import SoftUpdate
 from tqdm.auto import tqdm
 
 from torchrl_robust.algorithms import make_algorithm
@@ -32,6 +31,7 @@ from torchrl_robust.config import (
     validate_config,
 )
 from torchrl_robust.modules.mixing import mix_actions
+from torchrl_robust.objectives import ForeachSoftUpdate
 from torchrl_robust.trainers.checkpoint import CheckpointManager, get_rng_state, set_rng_state
 from torchrl_robust.trainers.evaluation import attack_drop, critic_calibration, run_episodes
 from torchrl_robust.trainers.factories import (
@@ -44,6 +44,7 @@ from torchrl_robust.trainers.factories import (
     make_replay_buffer,
     observation_norm,
     resolve_device,
+    sample_batch,
 )
 from torchrl_robust.trainers.lock import RunLock
 from torchrl_robust.trainers.metrics import MetricsLogger
@@ -246,7 +247,7 @@ class Trainer:
         self.eval_env.set_seed(cfg.seed + 1_000_003)
         self.agent = make_agent(cfg, self.env, self.device, algorithm=self.algorithm, alpha=self.alpha)
         self.loss, self.adversary_loss = make_losses(cfg, self.agent, self.alpha, self.algorithm)
-        self.target_updater = SoftUpdate(self.loss, tau=cfg.optim.tau)
+        self.target_updater = ForeachSoftUpdate(self.loss, tau=cfg.optim.tau)
         self.optimisers = make_optimisers(cfg, self.agent, self.algorithm, loss=self.loss)
         self.buffer = make_replay_buffer(cfg)
         self.schedule = self.algorithm.update_schedule()
@@ -438,7 +439,7 @@ class Trainer:
             s.update_carry += cfg.train.utd_ratio * batch_frames
             n_updates, s.update_carry = int(s.update_carry), s.update_carry - int(s.update_carry)
             for _ in range(n_updates):
-                self.last_sample = self.buffer.sample().to(self.device)
+                self.last_sample = sample_batch(self.buffer).to(self.device)
                 for k, v in self.update(self.last_sample).items():
                     self.log_acc.setdefault(k, []).append(v.item())
             collector.update_policy_weights_()
