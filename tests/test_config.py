@@ -46,6 +46,14 @@ def test_tessler_preset():
     validate_config(to_config(cfg))
 
 
+def test_fujimoto_preset_is_the_td3_papers_settings():
+    cfg = to_config(_compose("algo=td3", "+preset=fujimoto"))
+    assert (cfg.optim.actor_lr, cfg.optim.critic_lr, cfg.optim.batch_size) == (3e-4, 3e-4, 256)
+    assert cfg.env.reward_scale == 1.0 and cfg.train.init_random_frames == 25_000
+    assert not cfg.network.critic_layer_norm
+    validate_config(cfg)
+
+
 def test_curriculum_alpha():
     cfg = to_config(_compose("algo=ear_ddpg", "algo.alpha_curriculum=true", "alpha=0.1"))
     assert training_alpha(cfg, 0) == 0.0
