@@ -51,11 +51,6 @@ class _StackedLinear(nn.Module):
             return torch.bmm(x, weight)
         return torch.baddbmm(self.bias.unsqueeze(-2), x, weight)
 
-    def load_member(self, index: int, layer: nn.Linear) -> None:
-        self.weight[index].copy_(layer.weight)
-        if self.bias is not None:
-            self.bias[index].copy_(layer.bias)
-
 
 class _StackedLayerNorm(nn.Module):
     """``S`` ``nn.LayerNorm`` layers over the last dimension: normalise, then each seed's affine."""
@@ -82,12 +77,6 @@ class _StackedLayerNorm(nn.Module):
         if self.bias is not None:
             x = x + self.bias.unsqueeze(-2)
         return x
-
-    def load_member(self, index: int, layer: nn.LayerNorm) -> None:
-        if self.weight is not None:
-            self.weight[index].copy_(layer.weight)
-        if self.bias is not None:
-            self.bias[index].copy_(layer.bias)
 
 
 class StackedMLP(nn.Module):
@@ -165,13 +154,6 @@ class StackedMLP(nn.Module):
                     getattr(layer, name).copy_(param[index])
         return module
 
-    @torch.no_grad()
-    def load_member(self, index: int, module: nn.Module) -> None:
-        """Writes ``module``'s weights into member ``index``."""
-        for stacked, layer in zip(self.layers, module.children(), strict=True):
-            if hasattr(stacked, "load_member"):
-                stacked.load_member(index, layer)
-
     def _apply(self, fn, *args, **kwargs):
         self._member_template._apply(fn, *args, **kwargs)
         return super()._apply(fn, *args, **kwargs)
@@ -192,8 +174,7 @@ class SeedEnsemble(TensorDictModuleBase):
 
     The input tensordict must have a leading dimension of size ``S``; entry ``i`` goes through
     copy ``i`` and the output keeps that leading dimension. ``member(i)`` gives copy ``i`` back
-    as an ordinary module (for evaluation or a single-seed checkpoint); ``load_member(i, m)``
-    writes one in.
+    as an ordinary module (for evaluation or a single-seed checkpoint).
 
     Examples:
         >>> import torch
@@ -257,11 +238,6 @@ class SeedEnsemble(TensorDictModuleBase):
         with torch.no_grad():
             TensorDict.from_module(module).update_(self.params[index])
         return module
-
-    @torch.no_grad()
-    def load_member(self, index: int, module: nn.Module) -> None:
-        """Writes ``module``'s parameters and buffers into copy ``index``."""
-        self.params[index].update_(TensorDict.from_module(module))
 
     def _apply(self, fn, *args, **kwargs):
         # keeps the template's plain attributes (e.g. a spec) on the stack's device and dtype

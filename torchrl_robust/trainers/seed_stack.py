@@ -42,13 +42,11 @@ from torchrl_robust.algorithms import make_algorithm
 from torchrl_robust.config import (
     Config,
     Noise,
-    config_differences,
     config_to_dict,
     to_config,
     validate_config,
 )
 from torchrl_robust.modules.ensemble import StackedMLP, stack_modules, unstack_module
-from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 from torchrl_robust.objectives import ForeachSoftUpdate
 from torchrl_robust.trainers.checkpoint import CheckpointManager, get_rng_state, set_rng_state
@@ -61,7 +59,6 @@ from torchrl_robust.trainers.factories import (
     make_losses,
     make_optimisers,
     resolve_device,
-    sample_batch,
 )
 from torchrl_robust.trainers.lock import RunLock
 from torchrl_robust.trainers.metrics import MetricsLogger
@@ -72,8 +69,11 @@ from torchrl_robust.trainers.trainer import (
     _seed_everything,
     _StopFlag,
     _write_json,
+    check_same_config,
+    compiled,
     evaluate_run,
     run_result,
+    vertex_gaps,
 )
 
 __all__ = ["SeedStackTrainer", "seed_config", "seed_run_dir", "train_seeds"]
@@ -123,9 +123,6 @@ class _SeedSlicer:
     is the batch size of the loss's ``TensorDictParams``. Everything else (spec bounds, γ) is
     shared by the seeds and copied as is.
     """
-
-    def __init__(self, num_seeds: int) -> None:
-        self.num_seeds = num_seeds
 
     @staticmethod
     def _module_dims(state: dict[str, torch.Tensor]) -> dict[str, int | None]:
@@ -236,7 +233,7 @@ class SeedStackTrainer(Trainer):
         self._seed_envs(self.seeds)
         self.agent = self._stack_agent([a for a, _, _ in singles])
         self.loss, self.adversary_loss = make_losses(cfg, self.agent, self.alpha, self.algorithm)
-        self.slicer = _SeedSlicer(S)
+        self.slicer = _SeedSlicer()
         for loss, index in ((self.loss, 1), (self.adversary_loss, 2)):
             if loss is None:
                 continue
@@ -254,11 +251,7 @@ class SeedStackTrainer(Trainer):
         self.seed_states = [RunState() for _ in self.seeds]
         self.log_acc: dict[str, list[list[float]]] = {}
         self.last_sample: TensorDictBase | None = None
-        self._compute_losses = (
-            self._losses
-            if cfg.compile == "none"
-            else torch.compile(self._losses, mode=None if cfg.compile == "default" else cfg.compile)
-        )
+        self._compute_losses = compiled(self._losses, cfg.compile)
 
     def _seed_envs(self, seeds: list[int]) -> None:
         """Seeds copy ``i`` of the vector env with ``seeds[i]``, as a single run seeds its env."""
@@ -318,17 +311,9 @@ class SeedStackTrainer(Trainer):
                 out["loss_adversary"] = loss_adversary.detach()
         return total, out
 
-    @torch.no_grad()
     def vertex_q_gap(self, sample: TensorDictBase) -> list[float]:
         """Per seed: mean ``Q(s, π(s)) - min_v Q(s, mix(π(s), v))`` at the configured α."""
-        td = sample.select(*self.agent.actor.in_keys).clone()
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
-            td = self.agent.actor(td)
-            nominal = self.agent.critic(td.clone())["state_action_value"]
-            adversary = self.agent.attack(td.clone())["adversary_action"]
-            td.set("action", mix_actions(td["action"], adversary, self.agent.attack.alpha))
-            attacked = self.agent.critic(td)["state_action_value"]
-        return (nominal - attacked).reshape(self.num_seeds, -1).mean(-1).tolist()
+        return vertex_gaps(self.agent, sample).reshape(self.num_seeds, -1).mean(-1).tolist()
 
     # ------------------------------------------------------------------ loop
     def frames_of(self, data: TensorDictBase) -> int:
@@ -340,27 +325,14 @@ class SeedStackTrainer(Trainer):
         values = [m[key] for m in metrics if key in m]
         return float(np.mean(values)) if values else None
 
-    def _store_and_learn(self, data: TensorDictBase, collector) -> bool:
-        cfg, s = self.cfg, self.state
-        batch_frames = self.frames_of(data)
-        s.frames += batch_frames
-        self.buffer.extend(data.transpose(0, 1).contiguous())  # rows of S transitions
+    def store(self, data: TensorDictBase) -> None:
+        """Writes a ``[S, T]`` batch as ``T`` rows of ``S`` transitions; keeps each seed's last 10 returns."""
+        self.buffer.extend(data.transpose(0, 1).contiguous())
         done = data["next", "done"].squeeze(-1)
         if done.any():
             returns = data["next", "episode_reward"].squeeze(-1)
             for i, seed_state in enumerate(self.seed_states):
                 seed_state.recent_returns = (seed_state.recent_returns + returns[i][done[i]].tolist())[-10:]
-        learning = s.frames > cfg.train.init_random_frames and len(self.buffer) >= cfg.optim.batch_size
-        if learning:
-            s.update_carry += cfg.train.utd_ratio * batch_frames
-            n_updates, s.update_carry = int(s.update_carry), s.update_carry - int(s.update_carry)
-            for _ in range(n_updates):
-                self.last_sample = sample_batch(self.buffer).to(self.device)
-                for k, v in self.update(self.last_sample).items():
-                    self.log_acc.setdefault(k, []).append(v.tolist())
-            collector.update_policy_weights_()
-        self.alpha.step(batch_frames)
-        return learning
 
     def train_metrics(self) -> list[dict[str, float]]:
         """One metrics dict per seed: its update averages and returns, and the shared counters."""
@@ -563,13 +535,8 @@ def _train_seeds(cfg: Config, job_dir: Path, seed_dirs: list[Path]) -> list[dict
     has_checkpoint = any(CheckpointManager(d / "checkpoints").latest_path is not None for d in seed_dirs)
     if has_checkpoint and not cfg.resume:
         raise FileExistsError(f"{job_dir} holds checkpoints and resume=false: pick another hydra.run.dir.")
-    if has_checkpoint and saved_path.exists():
-        diffs = config_differences(config_to_dict(to_config(OmegaConf.load(saved_path))), current)
-        if diffs:
-            raise ValueError(
-                f"{job_dir} holds checkpoints of a job with another config ({'; '.join(diffs)}): resuming "
-                "would mix two experiments; pick another hydra.run.dir."
-            )
+    if has_checkpoint:
+        check_same_config(saved_path, current)
     OmegaConf.save(current, saved_path)
     started, started_at = time.perf_counter(), time.time()
     trainer = SeedStackTrainer(cfg, job_dir)

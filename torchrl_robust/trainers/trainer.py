@@ -184,6 +184,41 @@ def run_result(
     }
 
 
+def compiled(fn, mode: str):
+    """``fn`` itself for ``compile=none``, else ``torch.compile(fn)`` in that mode (``default``: torch's)."""
+    return fn if mode == "none" else torch.compile(fn, mode=None if mode == "default" else mode)
+
+
+@torch.no_grad()
+def vertex_gaps(agent, sample: TensorDictBase) -> torch.Tensor:
+    """``Q(s, π(s)) - min_v Q(s, mix(π(s), v))`` per sampled state, with the agent's test-time attack."""
+    td = sample.select(*agent.actor.in_keys).clone()
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = agent.actor(td)
+        nominal = agent.critic(td.clone())["state_action_value"]
+        adversary = agent.attack(td.clone())["adversary_action"]
+        td.set("action", mix_actions(td["action"], adversary, agent.attack.alpha))
+        attacked = agent.critic(td)["state_action_value"]
+    return nominal - attacked
+
+
+def check_same_config(saved_path: Path, current: dict[str, Any]) -> None:
+    """Refuses to resume a folder whose saved ``config.yaml`` differs from ``current`` (by meaning).
+
+    Raises:
+        ValueError: naming the differing keys.
+    """
+    if not saved_path.exists():
+        return
+    # through the schema, so that a config saved before a schema change compares by meaning
+    diffs = config_differences(config_to_dict(to_config(OmegaConf.load(saved_path))), current)
+    if diffs:
+        raise ValueError(
+            f"{saved_path.parent} holds a checkpoint of a run with another config ({'; '.join(diffs)}): "
+            "resuming would mix two experiments; pick another hydra.run.dir."
+        )
+
+
 def _seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)  # noqa: NPY002 - the global RNG other libraries draw from
@@ -257,11 +292,7 @@ class Trainer:
         self.last_sample: TensorDictBase | None = None
         # compiled: one graph per (update_actor, update_adversary) pattern the schedule uses;
         # "reduce-overhead" replays it as a CUDA graph on CUDA (plain compile on CPU)
-        self._compute_losses = (
-            self._losses
-            if cfg.compile == "none"
-            else torch.compile(self._losses, mode=None if cfg.compile == "default" else cfg.compile)
-        )
+        self._compute_losses = compiled(self._losses, cfg.compile)
 
     def _mixed_noise(self) -> float:
         exp = self.cfg.exploration
@@ -362,17 +393,9 @@ class Trainer:
         self.state.updates += 1
         return out
 
-    @torch.no_grad()
     def vertex_q_gap(self, sample: TensorDictBase) -> float:
         """Mean ``Q(s, π(s)) - min_v Q(s, mix(π(s), v))`` at the configured α: what the attack costs."""
-        td = sample.select(*self.agent.actor.in_keys).clone()
-        with set_exploration_type(ExplorationType.DETERMINISTIC):
-            td = self.agent.actor(td)
-            nominal = self.agent.critic(td.clone())["state_action_value"]
-            adversary = self.agent.attack(td.clone())["adversary_action"]
-            td.set("action", mix_actions(td["action"], adversary, self.agent.attack.alpha))
-            attacked = self.agent.critic(td)["state_action_value"]
-        return (nominal - attacked).mean().item()
+        return vertex_gaps(self.agent, sample).mean().item()
 
     # ------------------------------------------------------------------ evaluation
     def eval_seeds(self) -> list[int]:
@@ -425,15 +448,20 @@ class Trainer:
         """The progress bar's number for ``key`` (a seed-stacked job shows the mean over its seeds)."""
         return metrics.get(key)
 
-    def _store_and_learn(self, data: TensorDictBase, collector) -> bool:
-        cfg, s = self.cfg, self.state
-        batch_frames = data.numel()
-        s.frames += batch_frames
+    def store(self, data: TensorDictBase) -> None:
+        """Writes a collected batch into the replay buffer and keeps the last 10 episode returns."""
+        s = self.state
         self.buffer.extend(data.reshape(-1))
         done = data["next", "done"].squeeze(-1)
         if done.any():
             s.recent_returns.extend(data["next", "episode_reward"][done].squeeze(-1).tolist())
             s.recent_returns = s.recent_returns[-10:]
+
+    def _store_and_learn(self, data: TensorDictBase, collector) -> bool:
+        cfg, s = self.cfg, self.state
+        batch_frames = self.frames_of(data)
+        s.frames += batch_frames
+        self.store(data)
         learning = s.frames > cfg.train.init_random_frames and len(self.buffer) >= cfg.optim.batch_size
         if learning:
             s.update_carry += cfg.train.utd_ratio * batch_frames
@@ -441,7 +469,8 @@ class Trainer:
             for _ in range(n_updates):
                 self.last_sample = sample_batch(self.buffer).to(self.device)
                 for k, v in self.update(self.last_sample).items():
-                    self.log_acc.setdefault(k, []).append(v.item())
+                    # a number, or one per seed for a seed-stacked job
+                    self.log_acc.setdefault(k, []).append(v.tolist())
             collector.update_policy_weights_()
         self.alpha.step(batch_frames)  # env, losses and adversary read it
         return learning
@@ -547,14 +576,8 @@ def _train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, An
         )
     current = config_to_dict(cfg)
     saved_path = run_dir / "config.yaml"
-    if cfg.resume and checkpoints.latest_path is not None and saved_path.exists():
-        # through the schema, so that a config saved before a schema change compares by meaning
-        diffs = config_differences(config_to_dict(to_config(OmegaConf.load(saved_path))), current)
-        if diffs:
-            raise ValueError(
-                f"{run_dir} holds a checkpoint of a run with another config ({'; '.join(diffs)}): "
-                "resuming would mix two experiments; pick another hydra.run.dir."
-            )
+    if cfg.resume and checkpoints.latest_path is not None:
+        check_same_config(saved_path, current)
     OmegaConf.save(current, saved_path)
     started, started_at = time.perf_counter(), time.time()
     trainer = Trainer(cfg, run_dir)
