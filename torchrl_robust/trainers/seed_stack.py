@@ -41,7 +41,6 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl_robust.algorithms import make_algorithm
 from torchrl_robust.config import (
     Config,
-    Noise,
     config_to_dict,
     to_config,
     validate_config,
@@ -213,13 +212,7 @@ class SeedStackTrainer(Trainer):
             torch.set_num_threads(cfg.threads)
         self.algorithm = make_algorithm(cfg.algo)
         self.alpha = self.algorithm.alpha_schedule(cfg.alpha)
-        self.env = make_env(
-            cfg.env,
-            self.alpha,
-            noise_std=self._mixed_noise(),
-            track_init=cfg.exploration.noise == Noise.ou,
-            num_envs=S,
-        )
+        self.env = self.make_training_env(num_envs=S)
         self.eval_env = make_env(cfg.env, 0.0)
         self.eval_env.set_seed(self.seeds[0] + 1_000_003)
         singles = []

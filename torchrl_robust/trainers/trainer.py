@@ -270,12 +270,7 @@ class Trainer:
         _seed_everything(cfg.seed)
         self.algorithm = make_algorithm(cfg.algo)
         self.alpha = self.algorithm.alpha_schedule(cfg.alpha)
-        self.env = make_env(
-            cfg.env,
-            self.alpha,
-            noise_std=self._mixed_noise(),
-            track_init=cfg.exploration.noise == Noise.ou,
-        )
+        self.env = self.make_training_env()
         self.env.set_seed(cfg.seed)
         # evaluation sets its own α per episode batch (0 nominal, the attack's under attack)
         self.eval_env = make_env(cfg.env, 0.0, obs_norm=observation_norm(self.env))
@@ -293,6 +288,16 @@ class Trainer:
         # compiled: one graph per (update_actor, update_adversary) pattern the schedule uses;
         # "reduce-overhead" replays it as a CUDA graph on CUDA (plain compile on CPU)
         self._compute_losses = compiled(self._losses, cfg.compile)
+
+    def make_training_env(self, num_envs: int = 0):
+        """The NR-MDP env the collector steps: mixes with ``self.alpha``, adds the mixed-action noise."""
+        return make_env(
+            self.cfg.env,
+            self.alpha,
+            noise_std=self._mixed_noise(),
+            track_init=self.cfg.exploration.noise == Noise.ou,
+            num_envs=num_envs,
+        )
 
     def _mixed_noise(self) -> float:
         exp = self.cfg.exploration
