@@ -25,6 +25,8 @@ from torchrl.modules import MLP
 
 from torchrl_robust import VertexAdversaryModule
 from torchrl_robust.config import NetworkConfig, compose_config, validate_config
+from torchrl_robust.evaluation.job import find_runs
+from torchrl_robust.evaluation.record import record_sweep
 from torchrl_robust.evaluation.sweep import training_records
 from torchrl_robust.modules.ensemble import SeedEnsemble, StackedMLP, stack_modules, unstack_module
 from torchrl_robust.modules.networks import make_critic
@@ -268,3 +270,32 @@ def test_hydra_multirun_job_of_seeds_is_read_as_single_runs(tmp_path):
     records = training_records(sweep)
     assert sorted(r["seed"] for r in records) == [4, 5]
     assert all(Path(r["run_dir"]).name == f"seed-{r['seed']}" for r in records)
+
+
+@pytest.mark.slow
+def test_seed_jobs_of_one_setting_record_into_one_folder(tmp_path):
+    """Two sessions' jobs of one setting (seeds 4-5, then 6) add up in the record; another is refused."""
+    root = Path(__file__).resolve().parents[1]
+    common = [sys.executable, str(root / "run.py"), "algo=ddpg", "logger=csv",
+              *tiny_run(frames=400, random_frames=200), "env.max_episode_steps=40"]  # fmt: skip
+    env = {**os.environ, "WANDB_MODE": "disabled"}
+    for session, seeds in (("a", "[4,5]"), ("b", "[6]")):
+        cmd = [*common, f"seeds={seeds}", f"hydra.run.dir={tmp_path / session / 'ddpg'}"]
+        subprocess.run(cmd, check=True, cwd=root, env=env, capture_output=True)
+    record = tmp_path / "record" / "train"
+    (tmp_path / "a" / "ddpg" / "seed-5" / "result.json").unlink()  # seed 5 "unfinished": not recorded
+    assert record_sweep(tmp_path / "a", record, training=True) == ["ddpg/seed-4"]
+    assert record_sweep(tmp_path / "b", record, training=True) == ["ddpg/seed-6"]
+    assert sorted(r["seed"] for r in training_records(record)) == [4, 6]  # the earlier seed stays
+    assert [p.name for p in find_runs(record)] == ["seed-4", "seed-6"]  # checkpoint=<record> finds both
+    shared = (record / "ddpg" / ".hydra" / "overrides.yaml").read_text()
+    own = (record / "ddpg" / "seed-6" / ".hydra" / "overrides.yaml").read_text()
+    assert "seeds=" not in shared and "seeds=" not in own and own.endswith("- seed=6\n")
+    assert own.startswith(shared)
+    cfg, _, agent = load_run(record / "ddpg" / "seed-6")
+    assert cfg.seed == 6 and agent.complete and agent.frames == 400  # the slim checkpoint loads as a run
+    # a job of another setting under the same name must not be mixed into those seeds
+    overrides = tmp_path / "b" / "ddpg" / ".hydra" / "overrides.yaml"
+    overrides.write_text(overrides.read_text() + "- optim.gamma=0.9\n")
+    with pytest.raises(ValueError, match="different settings"):
+        record_sweep(tmp_path / "b", record, training=True)

@@ -14,6 +14,14 @@ reads a record too, on a machine that never trained the runs:
   so ``python run.py -m +sweep=mass_friction checkpoint=<out>/train`` re-evaluates it;
 - an evaluation job: ``.hydra/overrides.yaml``, ``grid.json``, ``grid.csv``.
 
+A seed-stacked training job (``seeds=[...]``, one ``seed-<s>/`` run folder per seed) is
+recorded seed by seed: ``<out>/train/<job>/seed-<s>/`` holds what a single run's record
+holds, with its own ``.hydra/overrides.yaml`` (the job's overrides with ``seed=<s>`` for
+``seeds=[...]``: the command of the equivalent single run), and the job folder's
+``.hydra/overrides.yaml`` holds the overrides its seeds share. So jobs of one setting
+trained in different sessions (seeds 0-3, then 4-7) add their seeds to one folder; one
+whose shared overrides differ from those already recorded there is refused, never mixed in.
+
 Recording is additive: jobs already in the record and absent from the sweeps stay, a
 job present in both is replaced by the sweep's (it is newer), and an unfinished training
 run is not recorded.
@@ -27,7 +35,9 @@ import shutil
 import sys
 from pathlib import Path
 
-from torchrl_robust.evaluation.sweep import GRID_FILE, RESULT_FILE, job_dirs
+import yaml
+
+from torchrl_robust.evaluation.sweep import GRID_FILE, RESULT_FILE, job_dirs, run_dirs_of
 from torchrl_robust.trainers.checkpoint import CheckpointManager, run_complete
 
 __all__ = ["EVAL_FILES", "SLIM_STATE_KEYS", "TRAIN_FILES", "main", "record_sweep"]
@@ -48,13 +58,21 @@ def _replace_dir(tmp: Path, final: Path) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
-def _record_job(job: Path, dest: Path, training: bool) -> None:
+def _write_overrides(path: Path, overrides: list[str]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(overrides, default_flow_style=False, sort_keys=False))
+
+
+def _record_job(job: Path, dest: Path, training: bool, overrides: list[str] | None = None) -> None:
+    """Copies one job (or one seed's run folder, with ``overrides`` as its own) into ``dest``."""
     tmp = dest.with_name(f".{dest.name}.tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     for name in TRAIN_FILES if training else EVAL_FILES:
         if (job / name).exists():
             (tmp / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(job / name, tmp / name)
+    if overrides is not None:
+        _write_overrides(tmp / ".hydra" / "overrides.yaml", overrides)
     if training:
         loaded = CheckpointManager(job / "checkpoints").load()
         if loaded is None:
@@ -67,6 +85,36 @@ def _record_job(job: Path, dest: Path, training: bool) -> None:
     _replace_dir(tmp, dest)
 
 
+def _shared_overrides(job: Path) -> list[str]:
+    """A seed-stacked job's overrides without its ``seeds=`` item: what its seeds have in common."""
+    overrides = yaml.safe_load((job / ".hydra" / "overrides.yaml").read_text()) or []
+    return [o for o in overrides if o.split("=", 1)[0].lstrip("+~") != "seeds"]
+
+
+def _record_seed_job(job: Path, dest: Path) -> list[str]:
+    """Records a seed-stacked job's finished seeds into ``dest`` (beside seeds recorded earlier)."""
+    shared = _shared_overrides(job)
+    marker = dest / ".hydra" / "overrides.yaml"
+    if marker.exists():
+        recorded = yaml.safe_load(marker.read_text()) or []
+        if sorted(recorded) != sorted(shared):
+            raise ValueError(
+                f"{job} and the seeds already recorded in {dest} are different settings: shared overrides "
+                f"{sorted(shared)} vs {sorted(recorded)}. Record it under another name (another "
+                "hydra.run.dir) or into another --out."
+            )
+    names = []
+    for run in run_dirs_of(job):
+        if run_complete(run):
+            seed = yaml.safe_load((run / "config.yaml").read_text())["seed"]
+            dest.mkdir(parents=True, exist_ok=True)
+            _record_job(run, dest / run.name, training=True, overrides=[*shared, f"seed={seed}"])
+            names.append(f"{job.name}/{run.name}")
+    if names:
+        _write_overrides(marker, shared)
+    return names
+
+
 def record_sweep(sweep_dir: str | Path, out_dir: str | Path, *, training: bool) -> list[str]:
     """Copies a sweep's finished jobs into ``out_dir`` (one folder per job); returns their names.
 
@@ -76,6 +124,13 @@ def record_sweep(sweep_dir: str | Path, out_dir: str | Path, *, training: bool) 
         training: a training sweep (finished runs, slim checkpoints) or an evaluation sweep
             (jobs with a ``grid.json``).
 
+    Returns:
+        The recorded jobs' folder names; ``<job>/seed-<s>`` for each seed of a seed-stacked job.
+
+    Raises:
+        ValueError: a seed-stacked job's shared overrides differ from those of the seeds already
+            recorded under its name in ``out_dir``.
+
     Examples:
         >>> import tempfile
         >>> record_sweep(tempfile.mkdtemp(), tempfile.mkdtemp(), training=False)  # nothing finished
@@ -84,6 +139,9 @@ def record_sweep(sweep_dir: str | Path, out_dir: str | Path, *, training: bool) 
     out = Path(out_dir)
     recorded = []
     for job in job_dirs(sweep_dir):
+        if training and run_dirs_of(job) != [job]:
+            recorded += _record_seed_job(job, out / job.name)
+            continue
         done = run_complete(job) if training else (job / GRID_FILE).exists()
         if not done:
             continue

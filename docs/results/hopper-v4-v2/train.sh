@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Hopper-v4 study, second edition (issue 16): one seed-stacked training job of one algorithm setting.
+#   bash docs/results/hopper-v4-v2/train.sh <setting> <first-seed> <last-seed>
+#   e.g. bash docs/results/hopper-v4-v2/train.sh ddpg 0 7      # 8 seeds in one process, ~2 h on a free core
+#        bash docs/results/hopper-v4-v2/train.sh ear_ddpg 0 2  # EAR/AR: at most 4 seeds per job (DESIGN.md)
+# Seed s of <setting> lands in $OUT/train/<setting>/seed-<s>/, exactly as a single run with seed=s would;
+# jobs of the same setting with other seeds (later sessions) add seed folders beside it. Record each job as
+# soon as it ends (the record is in git; $OUT and its replay buffers do not survive the session):
+#   python -m torchrl_robust.evaluation.record --train "$OUT/train" --out docs/results/hopper-v4-v2/record
+# Design, budget and power: DESIGN.md. Every setting: Hopper-v4, alpha = 0.1, 500k frames, 64-64 networks
+# (the +preset=ear_author settings keep their own 400-300), the project's default LayerNorm critic.
+set -euo pipefail
+cd "$(dirname "$0")/../../.."
+OUT="${OUT:-/tmp/hopper-v4-v2}"   # outside the checkout: outputs/ is laid anew every session
+export WANDB_MODE="${WANDB_MODE:-disabled}"
+setting="${1:?setting: one of the case names below}"
+first="${2:?first seed}"
+last="${3:?last seed}"
+seeds="[$(seq -s, "$first" "$last")]"
+
+COMMON=(env=Hopper-v4 alpha=0.1 train.total_frames=500000 train.eval_every=50000 train.eval_episodes=5
+        train.checkpoint_every=100000 logger=csv threads=1 "seeds=$seeds")
+NET64=("network.actor_cells=[64,64]" "network.critic_cells=[64,64]")
+
+case "$setting" in
+  ddpg)            args=(algo=ddpg "${NET64[@]}") ;;
+  ar_ddpg_10)      args=(algo=ar_ddpg_10 "${NET64[@]}") ;;
+  ar_ddpg_1)       args=(algo=ar_ddpg algo.update_ratio=1 "${NET64[@]}") ;;
+  ear_ddpg)        args=(algo=ear_ddpg "${NET64[@]}") ;;
+  td3)             args=(algo=td3 "${NET64[@]}") ;;
+  ar_td3_1)        args=(algo=ar_td3 "${NET64[@]}") ;;
+  ear_td3)         args=(algo=ear_td3 "${NET64[@]}") ;;
+  ear_ddpg_author) args=(algo=ear_ddpg +preset=ear_author) ;;
+  ar_ddpg_1_author) args=(algo=ar_ddpg algo.update_ratio=1 +preset=ear_author) ;;
+  *) echo "unknown setting '$setting' (see the case list in $0)" >&2; exit 2 ;;
+esac
+
+dir="$OUT/train/$setting"
+echo "[hopper-v4-v2] $setting seeds $seeds -> $dir"
+python run.py "${COMMON[@]}" "${args[@]}" "hydra.run.dir=$dir"
