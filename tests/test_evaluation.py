@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from conftest import tiny_run
 
-from torchrl_robust.config import compose_config
+from torchrl_robust.config import compose_config, validate_config
 from torchrl_robust.evaluation import evaluate_grid, mean_ci, parse_perturbation, write_summary
 from torchrl_robust.evaluation.plots import plot_summary
 from torchrl_robust.evaluation.summary import SUMMARY_COLUMNS
@@ -111,6 +111,30 @@ def test_batched_episodes_are_the_single_env_episodes(trained, cell):
     assert row["lengths"] == lengths
     assert row["returns"] == pytest.approx(returns, rel=1e-4)
     assert len(set(lengths)) > 1 or len(set(returns)) > 1  # the seeds really give different episodes
+
+
+def test_judge_critic_searches_the_attack(trained, tmp_path):
+    """judge_vertex cells attack with another run's critic; judged by its own critic it is the vertex cell."""
+    ear, ddpg = trained / "ear_ddpg", trained / "ddpg"
+    kwargs = dict(perturbations=["none", "vertex:0.2", "judge_vertex:0.2"], episodes=3, workers=1)
+    own = evaluate_grid(ear, judge=ear, **kwargs)
+    rows = {r["kind"]: r for r in own["rows"]}
+    assert rows["judge_vertex"]["returns"] == rows["vertex"]["returns"]
+    run = own["run"]
+    assert run["judge"] == str(ear) and run["attack_alpha"] == 0.1  # the checks are at the training alpha
+    assert run["judge_attack_drop"] == pytest.approx(run["attack_drop"])
+    assert run["judge_q_bias_ratio"] == pytest.approx(run["q_bias_ratio"])
+    other = evaluate_grid(ear, judge=ddpg, **kwargs)
+    judged = {r["kind"]: r for r in other["rows"]}
+    assert judged["none"]["returns"] == rows["none"]["returns"]  # the judge changes only the attack
+    assert judged["judge_vertex"]["returns"] != rows["vertex"]["returns"]  # another critic, other vertices
+    assert other["run"]["judge_q_bias_ratio"] != pytest.approx(run["q_bias_ratio"])
+    with pytest.raises(ValueError, match="judge_vertex cells need a judge"):
+        evaluate_grid(ear, **kwargs)
+    with pytest.raises(FileNotFoundError, match="not a run folder"):
+        evaluate_grid(ear, judge=tmp_path, **kwargs)
+    with pytest.raises(ValueError, match=r"grid\.judge is unset"):
+        validate_config(compose_config(["grid.perturbations=[none,judge_vertex:0.1]"]))
 
 
 def test_grid_rejects_bad_factors(trained):

@@ -389,7 +389,7 @@ class GridConfig:
 
     Cells are masses × frictions × perturbations; factors are relative to the
     nominal MuJoCo model. Perturbations: ``none``, ``random_action:p``,
-    ``nr_random:α``, ``vertex:α`` (see :mod:`torchrl_robust.evaluation.grid`).
+    ``nr_random:α``, ``vertex:α``, ``judge_vertex:α`` (see :mod:`torchrl_robust.evaluation.grid`).
 
     Attributes:
         masses: body-mass factors (all bodies).
@@ -402,6 +402,10 @@ class GridConfig:
         allow_incomplete: let runs that did not finish (an interrupted run's last
             checkpoint) into the means and comparisons; by default they are evaluated,
             listed with ``status=unfinished`` and left out.
+        judge: a finished training run's folder whose critic the ``judge_vertex:α`` cells
+            search for the worst vertex: one fixed critic, trained independently of the runs
+            evaluated, so that a policy's own (perhaps overestimating) critic cannot make it
+            look unattackable. Required by ``judge_vertex`` cells; same env, no obs_norm.
     """
 
     masses: list[float] = field(default_factory=lambda: [1.0])
@@ -412,6 +416,7 @@ class GridConfig:
     workers: int = 2
     scale_inertia: bool = False
     allow_incomplete: bool = False
+    judge: str | None = None
 
 
 @dataclass
@@ -572,14 +577,14 @@ def config_to_dict(cfg: Config | DictConfig) -> dict[str, Any]:
     return OmegaConf.to_container(node, resolve=True, enum_to_str=True)
 
 
-PERTURBATION_KINDS = ("none", "random_action", "nr_random", "vertex")
+PERTURBATION_KINDS = ("none", "random_action", "nr_random", "vertex", "judge_vertex")
 
 
 def parse_perturbation(spec: str) -> tuple[str, float]:
     """``"vertex:0.1"`` → ``("vertex", 0.1)``; ``"none"`` → ``("none", 0.0)``.
 
     Kinds (see :mod:`torchrl_robust.evaluation.grid`): ``none``, ``random_action:p``,
-    ``nr_random:α``, ``vertex:α``.
+    ``nr_random:α``, ``vertex:α``, ``judge_vertex:α``.
 
     Raises:
         ValueError: an unknown kind or a level outside ``[0, 1]``.
@@ -614,8 +619,12 @@ def _validate_grid(grid: GridConfig) -> None:
             )
     if not list(grid.perturbations):
         raise ValueError("grid.perturbations must not be empty (use [none] for the protagonist alone).")
-    for p in grid.perturbations:
-        parse_perturbation(p)
+    kinds = {parse_perturbation(p)[0] for p in grid.perturbations}
+    if "judge_vertex" in kinds and not grid.judge:
+        raise ValueError(
+            "grid.perturbations has judge_vertex cells but grid.judge is unset: set grid.judge=<a finished "
+            "training run folder> whose critic searches the attack."
+        )
 
 
 def register_configs() -> None:

@@ -22,14 +22,20 @@ Perturbation kinds:
 - ``nr_random:α``: the NR mix with a uniformly random adversary at ``α``.
 - ``vertex:α``: the worst-case vertex adversary at ``α`` on the run's own critic
   (a test-time attack none of the references offers).
+- ``judge_vertex:α``: the same attack searched with a fixed *judge* critic (``judge=``, a
+  finished run of the same env trained independently of the runs evaluated), so that a
+  policy whose own critic is wrong about it cannot look unattackable because of that critic.
 
 Beside the returns, every run gets the two numbers a robustness number rests on, from the
 nominal cell (mass 1, friction 1, ``none``) and the same episode seeds: the critic's
 calibration (:func:`~torchrl_robust.trainers.evaluation.critic_calibration` of
 ``Q(s, π(s))`` on the episodes' states, in the update's reward units) and the attack's
 realised strength (:func:`~torchrl_robust.trainers.evaluation.attack_drop`: nominal minus
-``vertex`` at the run's training α, paired by seed). A grid without those cells runs them
-anyway, without adding them to its rows.
+``vertex`` at the run's training α, paired by seed). With a judge, the same two numbers for the
+judge's critic: its calibration on this policy's nominal episodes (the judge is a critic of
+another policy, so this says how far its values are from this one's returns) and the drop of
+``judge_vertex`` at the training α. A grid without those cells runs them anyway, without adding
+them to its rows.
 """
 
 from __future__ import annotations
@@ -122,13 +128,16 @@ class _RandomAdversary(TensorDictModuleBase):
         return td
 
 
-def _policy(agent, cell: Cell) -> tuple[TensorDictModuleBase, float]:
+def _policy(agent, cell: Cell, judge=None) -> tuple[TensorDictModuleBase, float]:
     if cell.kind == "none":
         return agent.actor, 0.0
     if cell.kind == "random_action":
         return TensorDictSequential(agent.actor, _RandomAction(agent.spec, cell.level)), 0.0
     if cell.kind == "nr_random":
         return TensorDictSequential(agent.actor, _RandomAdversary(agent.spec)), cell.level
+    if cell.kind == "judge_vertex":  # the judge's critic searches the vertices of this run's action box
+        judge.attack.alpha = cell.level
+        return TensorDictSequential(agent.actor, judge.attack), cell.level
     agent.attack.alpha = cell.level  # the run's one attack module (its own α, not the training one)
     return TensorDictSequential(agent.actor, agent.attack), cell.level
 
@@ -204,12 +213,26 @@ def split_episodes(rollout: TensorDictBase, q: torch.Tensor | None = None) -> li
     return out
 
 
+def _q_values(critic, rollout: TensorDictBase) -> torch.Tensor:
+    """``critic``'s value of every step of ``rollout`` (its observations and executed actions)."""
+    with torch.no_grad():
+        td = rollout.select(*critic.in_keys).clone()
+        return critic(td)[critic.out_keys[0]].reshape(rollout.shape)
+
+
 def _run_cells(
-    run_dir: str, cells: list[Cell], episodes: int, seed: int, scale_inertia: bool, keep: tuple[Cell, ...]
+    run_dir: str,
+    cells: list[Cell],
+    episodes: int,
+    seed: int,
+    scale_inertia: bool,
+    keep: tuple[Cell, ...],
+    judge_dir: str | None = None,
 ) -> dict[str, Any]:
     """The cells' rows; the cells in ``keep`` also keep their episodes (with Q on the nominal cell)."""
     torch.set_num_threads(1)
     _, env, agent = load_run(run_dir, num_envs=episodes)
+    judge = None if judge_dir is None else load_run(judge_dir, perturbable=False)[2]
     transform = mix_transform(env)
     done_shape = env.full_done_spec["done"].shape
     rows = []
@@ -217,7 +240,7 @@ def _run_cells(
         set_mujoco_scales(
             env, mass_scale=cell.mass, friction_scale=cell.friction, scale_inertia=scale_inertia
         )
-        policy, alpha = _policy(agent, cell)
+        policy, alpha = _policy(agent, cell, judge)
         transform.alpha = alpha
         env.set_seed(seed)  # copy e starts the episode a single env seeded seed + e would
         torch.manual_seed(seed)  # the random perturbations are paired across runs too
@@ -235,15 +258,61 @@ def _run_cells(
         returns, lengths = first_episodes(rollout)
         row = {**cell.__dict__, "returns": returns, "lengths": lengths}
         if cell in keep:
-            q = None
-            if cell.kind == "none":  # the protagonist alone: the rollout's "action" is π(s)
-                with torch.no_grad():
-                    td = rollout.select(*agent.critic.in_keys).clone()
-                    q = agent.critic(td)[agent.critic.out_keys[0]].reshape(rollout.shape)
-            row["_episodes"] = split_episodes(rollout, q)
+            nominal = cell.kind == "none"  # the protagonist alone: the rollout's "action" is π(s)
+            row["_episodes"] = split_episodes(rollout, _q_values(agent.critic, rollout) if nominal else None)
+            if nominal and judge is not None:
+                row["_judge_episodes"] = split_episodes(rollout, _q_values(judge.critic, rollout))
         rows.append(row)
     env.close()
     return {"rows": rows, "attack_search": agent.attack.resolved_search}
+
+
+def _judge_checks(
+    judge_cfg: Config | None,
+    nominal: list[Episode],
+    judged: list[Episode] | None,
+    attacked: list[Episode] | None,
+) -> dict[str, Any]:
+    """The judge critic's calibration on this run's nominal episodes and the judged attack's drop."""
+    if judge_cfg is None:
+        return {}
+    calibration = critic_calibration(
+        judged, gamma=judge_cfg.optim.gamma, reward_scale=judge_cfg.env.reward_scale
+    )
+    drop = None if attacked is None else attack_drop(nominal, attacked)
+    return {
+        "judge_q_bias": calibration["q_bias"],
+        "judge_q_bias_ratio": calibration["q_bias_ratio"],
+        "judge_attack_drop": None if drop is None else drop["attack_drop"],
+        "judge_attack_drop_ci": None
+        if drop is None
+        else [drop["attack_drop_ci_low"], drop["attack_drop_ci_high"]],
+    }
+
+
+def _load_judge(judge: str | Path, cfg: Config) -> Config:
+    """The judge run's config, after checking its critic can judge a run trained with ``cfg``."""
+    from omegaconf import OmegaConf
+
+    judge = Path(judge)
+    if not (judge / "config.yaml").exists():
+        raise FileNotFoundError(f"grid.judge={str(judge)!r} is not a run folder (no config.yaml).")
+    if not run_complete(judge):
+        raise ValueError(
+            f"grid.judge={str(judge)!r} is not a finished run: a judge must be a fixed, finished critic."
+        )
+    judge_cfg = to_config(OmegaConf.load(judge / "config.yaml"))
+    if judge_cfg.env.name != cfg.env.name:
+        raise ValueError(
+            f"grid.judge={str(judge)!r} was trained on {judge_cfg.env.name}, the run on {cfg.env.name}: "
+            "pick a judge trained on the same env."
+        )
+    if judge_cfg.env.obs_norm or cfg.env.obs_norm:
+        raise ValueError(
+            f"grid.judge={str(judge)!r}: the judge or the run normalises observations (env.obs_norm), so the "
+            "judge's critic would read observations on another scale; use runs without obs_norm."
+        )
+    return judge_cfg
 
 
 def _checks(cfg: Config, nominal: list[Episode], attacked: list[Episode] | None) -> dict[str, Any]:
@@ -273,8 +342,14 @@ def evaluate_grid(
     seed: int = 12_345,
     workers: int = 2,
     scale_inertia: bool = False,
+    judge: str | Path | None = None,
 ) -> dict[str, Any]:
     """Evaluates the run in ``run_dir`` on every cell of masses × frictions × perturbations.
+
+    ``judge`` (a finished run folder of the same env, without obs_norm) is the critic the
+    ``judge_vertex:α`` cells search; with it, ``run`` also holds ``judge`` (its folder),
+    ``judge_q_bias`` / ``judge_q_bias_ratio`` (its values on this run's nominal episodes)
+    and ``judge_attack_drop`` (and ``_ci``) at ``cfg.alpha``.
 
     An unfinished run (its last checkpoint, no complete ``result.json``) is evaluated
     with an :class:`~torchrl_robust.evaluation.sweep.EvaluationWarning` naming it; its
@@ -291,8 +366,10 @@ def evaluate_grid(
         ``attack_alpha`` = ``cfg.alpha``, ``attack_search`` (the attack's resolved search).
 
     Raises:
-        FileNotFoundError: ``run_dir`` has no ``config.yaml`` or no checkpoint.
+        FileNotFoundError: ``run_dir`` (or ``judge``) has no ``config.yaml`` or no checkpoint.
         CheckpointError: its checkpoints are all damaged.
+        ValueError: ``judge_vertex`` cells without a ``judge``, or a judge that is unfinished,
+            of another env, or with obs_norm on either side.
     """
     from omegaconf import OmegaConf
 
@@ -306,6 +383,9 @@ def evaluate_grid(
     if not (run_dir / "config.yaml").exists():
         raise FileNotFoundError(f"{run_dir} is not a run directory (no config.yaml).")
     cfg = to_config(OmegaConf.load(run_dir / "config.yaml"))
+    if any(c.kind == "judge_vertex" for c in cells) and judge is None:
+        raise ValueError("judge_vertex cells need a judge critic: pass judge=<a finished run folder>.")
+    judge_cfg = None if judge is None else _load_judge(judge, cfg)
     # in this process, before any worker starts: a run without a valid checkpoint fails here
     loaded = CheckpointManager(run_dir / "checkpoints").load()
     if loaded is None:
@@ -322,13 +402,15 @@ def evaluate_grid(
     # the checks' cells: evaluated anyway where the grid lacks them, kept out of its rows
     nominal = Cell(1.0, 1.0, "none", 0.0)
     attack = Cell(1.0, 1.0, "vertex", float(cfg.alpha)) if cfg.alpha > 0 else None
-    keep = tuple(c for c in (nominal, attack) if c is not None)
+    judged = Cell(1.0, 1.0, "judge_vertex", float(cfg.alpha)) if cfg.alpha > 0 and judge is not None else None
+    keep = tuple(c for c in (nominal, attack, judged) if c is not None)
     extra = [c for c in keep if c not in cells]
     todo = cells + extra
     workers = max(1, min(workers, len(todo)))
     started = time.perf_counter()
     chunks = [todo[i::workers] for i in range(workers)]
-    args = [(str(run_dir), chunk, episodes, seed, scale_inertia, keep) for chunk in chunks]
+    judge_dir = None if judge is None else str(judge)
+    args = [(str(run_dir), chunk, episodes, seed, scale_inertia, keep, judge_dir) for chunk in chunks]
     if workers == 1:
         parts = [_run_cells(*args[0])]
     else:
@@ -340,7 +422,9 @@ def evaluate_grid(
         for r in done
         if "_episodes" in r
     }
+    judge_nominal = next((r.pop("_judge_episodes") for r in done if "_judge_episodes" in r), None)
     checks = _checks(cfg, kept[nominal], kept.get(attack))
+    checks.update(_judge_checks(judge_cfg, kept[nominal], judge_nominal, kept.get(judged)))
     rows = sorted(
         (row for row in done if Cell(row["mass"], row["friction"], row["kind"], row["level"]) not in extra),
         key=lambda r: (r["kind"], r["level"], r["mass"], r["friction"]),
@@ -366,6 +450,7 @@ def evaluate_grid(
         "complete": complete,  # False: an interrupted run's last checkpoint
         **checks,
         "attack_search": parts[0]["attack_search"],
+        "judge": judge_dir,
     }
     return {
         "run": run_info,

@@ -19,7 +19,7 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
-from torchrl_robust.config import Config
+from torchrl_robust.config import Config, validate_config
 from torchrl_robust.evaluation.grid import evaluate_grid
 from torchrl_robust.evaluation.sweep import (
     GRID_FILE,
@@ -60,6 +60,7 @@ def _grid_request(cfg: Config) -> dict[str, Any]:
         "episodes": int(g.episodes),
         "seed": int(g.seed),
         "scale_inertia": bool(g.scale_inertia),
+        "judge": None if g.judge is None else str(g.judge),
     }
 
 
@@ -128,6 +129,7 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     (``reused`` in the returned payload): rerunning an interrupted evaluation sweep into
     the same ``hydra.sweep.dir`` only does what did not finish, failed runs included.
     """
+    validate_config(cfg)  # a bad grid fails once, here, not once per run
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     g = cfg.grid
@@ -155,6 +157,7 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
                 seed=g.seed,
                 workers=g.workers,
                 scale_inertia=g.scale_inertia,
+                judge=g.judge,
             )
         except Exception as err:  # one bad run must not discard the others' results
             entry = _failed(run_dir, err, time.perf_counter() - started)

@@ -67,7 +67,8 @@ RUN_STATUSES = ("ok", "unfinished", "duplicate", "failed")
 
 # the per-run checks an evaluation writes into a run's info (the critic's calibration on the nominal
 # episodes, the vertex attack's realised drop at the run's α): every table carries them beside the returns
-RUN_CHECKS = ("q_bias", "q_bias_ratio", "q_mean", "mc_return", "attack_drop", "attack_search")
+RUN_CHECKS = ("q_bias", "q_bias_ratio", "q_mean", "mc_return", "attack_drop", "attack_search",
+              "judge_q_bias_ratio", "judge_attack_drop", "judge")  # fmt: skip
 
 # the run fields that, with ``config_id`` (a hash of the training config, frames budget and
 # bookkeeping left out), say two evaluated runs are the same experiment
