@@ -1,4 +1,10 @@
-"""Statistics helpers, all SciPy calls: Student-t intervals, bootstrap intervals, permutation tests.
+"""Statistics helpers, all library calls: t and bootstrap intervals, permutation tests, Holm, rliable.
+
+SciPy gives the intervals and the permutation test, statsmodels Holm's step-down correction
+and the t test's power, and rliable (Agarwal et al., NeurIPS 2021) the aggregates over runs ×
+tasks: the interquartile mean with stratified-bootstrap intervals and performance profiles.
+statsmodels and rliable come with the ``stats`` extra (``pip install -e ".[stats]"``) and are
+imported where used.
 
 The bottom layer of :mod:`torchrl_robust.evaluation` with :mod:`~.sweep`: plain numbers
 in, plain numbers out, nothing else of the package imported.
@@ -7,13 +13,33 @@ in, plain numbers out, nothing else of the package imported.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from scipy import stats as sps
 
-__all__ = ["compare_across_seeds", "mean_ci", "t_quantile_975"]
+__all__ = [
+    "aggregate_intervals",
+    "compare_across_seeds",
+    "detectable_difference",
+    "holm_adjust",
+    "mean_ci",
+    "performance_profiles",
+    "t_quantile_975",
+]
+
+_STATS_EXTRA = 'pip install -c constraints.txt -e ".[stats]"'
+
+
+def _require(module: str):
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as err:
+        raise ImportError(f"{module} is needed here: {_STATS_EXTRA} (the stats extra).") from err
 
 
 def t_quantile_975(df: int) -> float:
@@ -117,4 +143,132 @@ def compare_across_seeds(
         "n_second": m,
         "significant": bool(test.pvalue <= 0.05),
         "exact": exact,
+    }
+
+
+def holm_adjust(p_values: Sequence[float]) -> list[float]:
+    """Holm's step-down adjusted p-values (statsmodels ``multipletests``), NaN entries left out and kept NaN.
+
+    An adjusted p ≤ 0.05 rejects its hypothesis with the family-wise error of the whole
+    family held at 5%; the family is the non-NaN entries given together.
+
+    Examples:
+        >>> [round(p, 3) for p in holm_adjust([0.01, 0.04, 0.03])]  # 3·0.01, then max(2·0.03, ...)
+        [0.03, 0.06, 0.06]
+        >>> holm_adjust([0.02, float("nan")])[1] != holm_adjust([0.02, float("nan")])[1]  # NaN stays NaN
+        True
+    """
+    multitest = _require("statsmodels.stats.multitest")
+    p = np.asarray(p_values, dtype=np.float64)
+    out = np.full(p.shape, np.nan)
+    ok = ~np.isnan(p)
+    if ok.any():
+        out[ok] = multitest.multipletests(p[ok], alpha=0.05, method="holm")[1]
+    return [float(v) for v in out]
+
+
+def detectable_difference(sd: float, n: int, *, alpha: float = 0.05, power: float = 0.8) -> float:
+    """The smallest difference of means a two-sided t test on ``n`` vs ``n`` runs detects with ``power``.
+
+    ``sd`` is the runs' (pooled) standard deviation; statsmodels' ``TTestIndPower`` solves
+    for the standardised effect size, so the answer is Student-t exact, not the normal
+    approximation. NaN below 2 runs a side.
+
+    Examples:
+        >>> round(detectable_difference(232.0, 8)), round(detectable_difference(232.0, 8, alpha=0.05 / 6))
+        (350, 462)
+    """
+    if n < 2 or not sd == sd:
+        return math.nan
+    power_ = _require("statsmodels.stats.power")
+    d = power_.TTestIndPower().solve_power(effect_size=None, nobs1=n, alpha=alpha, power=power, ratio=1.0)
+    return float(d) * float(sd)
+
+
+def _score_matrices(scores: dict[str, Sequence[Sequence[float]]]) -> dict[str, np.ndarray]:
+    out = {}
+    for name, rows in scores.items():
+        m = np.asarray(rows, dtype=np.float64)
+        if m.ndim != 2 or m.shape[0] < 1 or m.shape[1] < 1 or np.isnan(m).any():
+            raise ValueError(
+                f"scores[{name!r}] must be a runs × tasks matrix of numbers without NaN, got shape {m.shape}."
+            )
+        out[name] = m
+    return out
+
+
+def _rliable_intervals(matrices: dict[str, np.ndarray], func, reps: int, seed: int):
+    library = _require("rliable.library")
+    with warnings.catch_warnings():
+        # rliable 1.2 hands arch its RandomState as random_state=, which arch 7 deprecates; the
+        # draws (and so the intervals' reproducibility through ``seed``) are the same
+        warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
+        return library.get_interval_estimates(
+            matrices, func, reps=reps, random_state=np.random.RandomState(seed)
+        )
+
+
+def aggregate_intervals(
+    scores: dict[str, Sequence[Sequence[float]]], *, reps: int = 5_000, seed: int = 0
+) -> dict[str, dict[str, float]]:
+    """Interquartile mean, mean and median over runs × tasks (grid cells), stratified-bootstrap 95% CIs.
+
+    Per algorithm: the interquartile mean (``iqm``, the mean of the middle 50% of all run ×
+    task scores: robust to a few outlier runs, less noisy than the median), the ``mean`` and
+    the ``median`` (rliable's: of the per-task means over runs), each with its percentile interval from rliable's stratified bootstrap
+    (runs resampled within each task), reproducible through ``seed``.
+
+    Examples:
+        >>> out = aggregate_intervals({"a": [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0, 8.0]]}, reps=200)
+        >>> out["a"]["iqm"], out["a"]["mean"], out["a"]["runs"], out["a"]["tasks"]
+        (4.5, 4.5, 4, 2)
+        >>> out["a"]["iqm_ci_low"] <= 4.5 <= out["a"]["iqm_ci_high"]
+        True
+    """
+    metrics = _require("rliable.metrics")
+    matrices = _score_matrices(scores)
+
+    def aggregates(x: np.ndarray) -> np.ndarray:
+        return np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x), metrics.aggregate_median(x)])
+
+    points, intervals = _rliable_intervals(matrices, aggregates, reps, seed)
+    out = {}
+    for name, m in matrices.items():
+        row: dict[str, float] = {"runs": m.shape[0], "tasks": m.shape[1]}
+        for i, key in enumerate(("iqm", "mean", "median")):
+            row[key] = float(points[name][i])
+            row[f"{key}_ci_low"], row[f"{key}_ci_high"] = (float(v) for v in intervals[name][:, i])
+        out[name] = row
+    return out
+
+
+def performance_profiles(
+    scores: dict[str, Sequence[Sequence[float]]], taus: Sequence[float], *, reps: int = 2_000, seed: int = 0
+) -> dict[str, dict[str, list[float]]]:
+    """Performance profiles: the share of run × task scores above each ``tau``, with 95% bands (rliable).
+
+    A curve that lies above another over all ``taus`` is better everywhere; the bands are the
+    stratified bootstrap's percentile intervals (reproducible through ``seed``).
+
+    Examples:
+        >>> out = performance_profiles({"a": [[0.0, 10.0], [20.0, 30.0]]}, [5.0, 25.0], reps=100)
+        >>> out["a"]["fraction"]
+        [0.75, 0.25]
+    """
+    library = _require("rliable.library")
+    matrices = _score_matrices(scores)
+    tau = np.asarray(taus, dtype=np.float64)
+
+    def profile(x: np.ndarray) -> np.ndarray:
+        return library.score_distributions(x, tau)
+
+    points, intervals = _rliable_intervals(matrices, profile, reps, seed)
+    return {
+        name: {
+            "tau": [float(t) for t in tau],
+            "fraction": [float(v) for v in points[name]],
+            "ci_low": [float(v) for v in intervals[name][0]],
+            "ci_high": [float(v) for v in intervals[name][1]],
+        }
+        for name in matrices
     }

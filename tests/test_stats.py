@@ -1,0 +1,78 @@
+"""The study statistics: Holm, t-test power, rliable IQM intervals and performance profiles."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+
+from torchrl_robust.evaluation.stats import (
+    aggregate_intervals,
+    detectable_difference,
+    holm_adjust,
+    performance_profiles,
+)
+
+
+def _holm_by_hand(p):
+    order = np.argsort(p)
+    adjusted, running = np.empty(len(p)), 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (len(p) - rank) * p[i]))
+        adjusted[i] = running
+    return adjusted
+
+
+def test_holm_is_the_step_down_in_the_given_order_and_skips_nan():
+    rng = np.random.default_rng(0)
+    p = rng.uniform(0, 0.2, size=7)
+    assert holm_adjust(p) == pytest.approx(list(_holm_by_hand(p)))
+    with_nan = [p[0], math.nan, p[1], p[2]]
+    out = holm_adjust(with_nan)
+    assert math.isnan(out[1])
+    assert [out[0], out[2], out[3]] == pytest.approx(list(_holm_by_hand(np.array([p[0], p[1], p[2]]))))
+    assert all(math.isnan(v) for v in holm_adjust([math.nan, math.nan]))
+
+
+def test_detectable_difference_has_the_requested_power():
+    """At the returned difference, the two-sided t test's power (noncentral t, SciPy) is 0.8."""
+    sd = 232.0
+    for n, alpha in ((8, 0.05), (16, 0.05 / 6)):
+        d = detectable_difference(sd, n, alpha=alpha) / sd
+        df, nc = 2 * n - 2, d * math.sqrt(n / 2)
+        crit = sps.t.ppf(1 - alpha / 2, df)
+        power = sps.nct.sf(crit, df, nc) + sps.nct.cdf(-crit, df, nc)
+        assert power == pytest.approx(0.8, abs=1e-3)
+    assert detectable_difference(sd, 16) < detectable_difference(sd, 8)
+    assert math.isnan(detectable_difference(sd, 1))
+
+
+def test_iqm_intervals_are_rliables_reproducible_and_refuse_nan():
+    rng = np.random.default_rng(1)
+    scores = {"a": rng.normal(100, 30, size=(8, 12)), "b": rng.normal(60, 30, size=(8, 12))}
+    out = aggregate_intervals(scores, reps=500, seed=3)
+    for name, m in scores.items():
+        row = out[name]
+        assert row["iqm"] == pytest.approx(sps.trim_mean(m.ravel(), 0.25))  # 96 scores: exact quartiles
+        assert row["mean"] == pytest.approx(m.mean())
+        assert row["median"] == pytest.approx(np.median(m.mean(0)))  # rliable's: of the task means
+        for key in ("iqm", "mean", "median"):
+            assert row[f"{key}_ci_low"] < row[key] < row[f"{key}_ci_high"]
+        assert (row["runs"], row["tasks"]) == (8, 12)
+    assert out["a"]["iqm_ci_low"] > out["b"]["iqm_ci_high"]  # 40 apart with 96 scores: separated
+    assert aggregate_intervals(scores, reps=500, seed=3) == out
+    assert aggregate_intervals(scores, reps=500, seed=4)["a"]["iqm_ci_low"] != out["a"]["iqm_ci_low"]
+    bad = scores["a"].copy()
+    bad[0, 0] = math.nan
+    with pytest.raises(ValueError, match=r"scores\['bad'\]"):
+        aggregate_intervals({"bad": bad}, reps=10)
+
+
+def test_performance_profile_is_the_share_above_each_threshold():
+    rng = np.random.default_rng(2)
+    m = rng.normal(0, 1, size=(6, 10))
+    taus = np.linspace(-2, 2, 9)
+    (profile,) = performance_profiles({"a": m}, taus, reps=300).values()
+    assert profile["fraction"] == pytest.approx([float(np.mean(m > t)) for t in taus])
+    assert all(x >= y for x, y in zip(profile["fraction"], profile["fraction"][1:]))  # never rises
+    assert all(lo <= f <= hi for lo, f, hi in zip(profile["ci_low"], profile["fraction"], profile["ci_high"]))
