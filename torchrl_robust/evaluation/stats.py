@@ -215,8 +215,9 @@ def aggregate_intervals(
 
     Per algorithm: the interquartile mean (``iqm``, the mean of the middle 50% of all run ×
     task scores: robust to a few outlier runs, less noisy than the median), the ``mean`` and
-    the ``median`` (rliable's: of the per-task means over runs), each with its percentile interval from rliable's stratified bootstrap
-    (runs resampled within each task), reproducible through ``seed``.
+    the ``median`` (rliable's: of the per-task means over runs), each with its percentile
+    interval from rliable's stratified bootstrap (runs resampled within each task),
+    reproducible through ``seed``.
 
     Examples:
         >>> out = aggregate_intervals({"a": [[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0, 8.0]]}, reps=200)
