@@ -334,3 +334,74 @@ def test_committed_study_report_is_what_its_record_gives(tmp_path, monkeypatch):
     assert json.loads(json.dumps({**payload, "plots": committed["plots"]}, default=float)) == committed
     for name in ("summary_training.csv", "summary_mass_friction.csv", "summary_action_perturbation.csv"):
         assert (tmp_path / name).read_text() == (STUDY / name).read_text(), name
+
+
+def _study_rows(rng, means, seeds=range(6), cells=((0.5, 1.0), (1.0, 1.0), (1.5, 1.0), (1.0, 1.5))):
+    """A synthetic second-edition study: per label, per seed, grid rows and action rows (with lengths)."""
+    episodes, actions = [], []
+    for label, mean in means.items():
+        for s in seeds:
+            base = mean + rng.normal(0, 60)
+            run = {"label": label, "seed": s, "alpha": 0.1, "episode_seeds": [7, 8]}
+            for m, f in cells:
+                returns = list(base - 100 * abs(m - 1) + rng.normal(0, 5, 2))
+                episodes.append(
+                    {**run, "kind": "none", "mass": m, "friction": f, "level": 0.0, "returns": returns}
+                )
+            hops = s % 2 == 0 and label != "C"  # C always stands; A and B hop on even seeds, fall on odd
+            lengths = [200, 300] if s % 2 and label != "C" else [1000, 1000]
+            checks = {"q_bias_ratio": 1.0 + s, "attack_drop": 10.0 * s, "judge_attack_drop": 20.0 * s}
+            nominal = {**run, **checks, "mass": 1.0, "friction": 1.0}
+            per_step = 3.0 if hops else 1.0
+            actions.append({**nominal, "kind": "none", "level": 0.0, "lengths": lengths,
+                            "returns": [per_step * n for n in lengths]})  # fmt: skip
+            actions.append(
+                {**nominal, "kind": "judge_vertex", "level": 0.1, "returns": [base - 300, base - 310]}
+            )
+    return episodes, actions
+
+
+def test_planned_comparisons_are_holm_corrected_with_effect_sizes_and_power():
+    import numpy as np
+    from scipy import stats as sps
+
+    from torchrl_robust.evaluation.report import _pair
+
+    rng = np.random.default_rng(0)
+    episodes, actions = _study_rows(rng, {"A": 1500.0, "B": 1000.0, "C": 1450.0})
+    pairs = [("A", "B"), ("A", "C"), ("C", "B")]
+    analysis = analyse_study([], episodes, actions, comparisons=pairs, reps=400)
+    grid = [c for c in analysis.comparisons if c["metric"] == "grid_mean"]
+    assert [(c["first"], c["second"]) for c in grid] == pairs and {c["family"] for c in grid} == {3}
+    raw = np.array([c["p_permutation"] for c in grid])
+    order = np.argsort(raw)  # Holm by hand: 3p, 2p, p in rising order, kept monotone
+    expected = np.maximum.accumulate(np.minimum(1, raw[order] * np.array([3, 2, 1])))
+    assert [grid[i]["p_holm"] for i in order] == pytest.approx(list(expected))
+    assert all(c["p_holm"] >= c["p_permutation"] for c in grid)
+    by_pair = {(c["first"], c["second"]): c for c in grid}
+    assert by_pair[("A", "B")]["significant_holm"] and by_pair[("A", "B")]["g"] > 2  # 500 apart, SD 60
+    assert by_pair[("A", "C")]["g_ci_low"] < by_pair[("A", "C")]["g"] < by_pair[("A", "C")]["g_ci_high"]
+    for c in grid:  # the Holm strictest step needs a larger difference than p <= 0.05
+        assert 0 < c["detectable"] < c["detectable_holm"]
+    assert "judge_attacked" in analysis.metrics  # the judge's attack is a score of its own
+    # rliable IQM over each label's runs x cells: the interquartile mean of its 6 x 4 cell means
+    a = np.array(
+        [[sum(r["returns"]) / 2 for r in episodes if r["label"] == "A" and r["seed"] == s] for s in range(6)]
+    )
+    assert analysis.aggregates["A"]["iqm"] == pytest.approx(sps.trim_mean(a.ravel(), 0.25))
+    assert analysis.aggregates["A"]["tasks"] == 4 and analysis.profiles["cells"] == 4
+    assert analysis.profiles["A"]["fraction"][0] == 1.0  # every score is above tau = 0
+    md = render_markdown(analysis, "$comparisons\n\n$aggregates\n\n$gait\n")
+    gait = md.split("## Gait")[1]
+    counts = {ln.split(" | ")[0][2:]: ln.split(" | ")[2:5] for ln in gait.splitlines() if ln.startswith("| ")}
+    assert counts["A"] == counts["B"] == ["3", "0", "3"] and counts["C"] == [
+        "0",
+        "6",
+        "0",
+    ]  # hops/stands/falls
+    assert "Holm-corrected" in md and "IQM" in md
+    with pytest.raises(ValueError, match=r"name \['D'\]"):
+        analyse_study([], episodes, actions, comparisons=[("A", "D")], reps=10)
+    parser = __import__("argparse").ArgumentParser()
+    assert _pair(parser, "EAR-DDPG:AR-DDPG (1:1)") == ("EAR-DDPG", "AR-DDPG (1:1)")
+    assert _pair(parser, "AR-DDPG (1:1):DDPG") == ("AR-DDPG (1:1)", "DDPG")

@@ -10,6 +10,10 @@ Two kinds of comparison, because they answer different questions:
   With 3 runs per algorithm the bootstrap interval under-covers, and no permutation
   p-value can fall below 0.1: such a comparison is *not significant* by construction,
   and the report says so.
+- **planned comparisons, corrected** (the second edition's answer): the same across-seed
+  test for a declared family of algorithm pairs, with Holm's step-down correction over the
+  family (per score), Hedges' g with a bootstrap interval, and the smallest difference the
+  run counts could detect with 80% power (:func:`planned_comparisons`).
 - **paired over test conditions** (given these trained runs, where does A beat B?):
   per (cell, episode seed), the return averaged over each algorithm's runs; the
   conditions are shared (same episode seeds everywhere), so TorchRL's
@@ -17,6 +21,10 @@ Two kinds of comparison, because they answer different questions:
   some run's record has only cell means (:mod:`torchrl_robust.evaluation.record`), the
   conditions are cells. Its interval leaves out training-seed variance and must not be
   read as the answer to the first question.
+
+Beside them, rliable's aggregates over runs × grid cells (:func:`grid_aggregates`: IQM,
+mean and median with stratified-bootstrap intervals, performance profiles) and each run's
+gait at nominal dynamics (:func:`gait_of`).
 
 :func:`analyse_study` computes everything the report shows; rendering it is
 :mod:`~torchrl_robust.evaluation.render`'s job.
@@ -33,18 +41,30 @@ from typing import Any
 import torch
 from torchrl.collectors import paired_comparison
 
-from torchrl_robust.evaluation.stats import compare_across_seeds, mean_ci
+from torchrl_robust.evaluation.stats import (
+    aggregate_intervals,
+    compare_across_seeds,
+    detectable_difference,
+    effect_size,
+    holm_adjust,
+    mean_ci,
+    performance_profiles,
+)
 from torchrl_robust.evaluation.study import cell_mean
 from torchrl_robust.evaluation.summary import ordered_labels
 from torchrl_robust.evaluation.sweep import RUN_CHECKS
 
 __all__ = [
+    "GAITS",
     "MIN_PAIRED_CONDITIONS",
     "SCORES",
     "StudyAnalysis",
     "analyse_study",
     "compare_paired",
+    "gait_of",
+    "grid_aggregates",
     "nominal_gait",
+    "planned_comparisons",
     "run_checks",
     "run_scores",
 ]
@@ -59,7 +79,14 @@ SCORES = {
     "worst_cell": "lowest cell mean over the mass × friction grid",
     "mass_mean": "mean return over the masses at friction × 1",
     "attacked": "return under the vertex attack at the run's training α, nominal dynamics",
+    "judge_attacked": "return under the judge critic's vertex attack at the training α, nominal dynamics",
 }
+
+# Hopper-style gaits at nominal dynamics: a policy that stands collects about the alive bonus (1 per
+# step) for the whole episode, one that hops forward earns well over 2 per step, one that falls ends early
+GAITS = ("hops", "stands", "falls")
+GAIT_MIN_LENGTH = 500
+GAIT_MIN_RETURN_PER_STEP = 2.0
 
 RunKey = tuple[str, int]  # (label, training seed)
 
@@ -76,7 +103,7 @@ def run_scores(episodes: Sequence[dict], actions: Sequence[dict] = ()) -> dict[R
     for r in episodes:
         if r["kind"] == "none":
             cells[(r["label"], r["seed"])][(r["mass"], r["friction"])] = cell_mean(r)
-    nominal, attacked = {}, {}
+    nominal, attacked, judged = {}, {}, {}
     for r in actions:
         if (r["mass"], r["friction"]) != (1.0, 1.0):
             continue
@@ -84,6 +111,8 @@ def run_scores(episodes: Sequence[dict], actions: Sequence[dict] = ()) -> dict[R
             nominal[(r["label"], r["seed"])] = cell_mean(r)
         elif r["kind"] == "vertex" and r["level"] == r["alpha"]:
             attacked[(r["label"], r["seed"])] = cell_mean(r)
+        elif r["kind"] == "judge_vertex" and r["level"] == r["alpha"]:
+            judged[(r["label"], r["seed"])] = cell_mean(r)
     scores = {}
     for key in sorted(set(cells) | set(nominal)):
         grid = cells.get(key, {})
@@ -94,6 +123,7 @@ def run_scores(episodes: Sequence[dict], actions: Sequence[dict] = ()) -> dict[R
             "worst_cell": min(grid.values()) if grid else nan,
             "mass_mean": sum(at_nominal_friction) / len(at_nominal_friction) if at_nominal_friction else nan,
             "attacked": attacked.get(key, nan),
+            "judge_attacked": judged.get(key, nan),
         }
     return scores
 
@@ -109,11 +139,30 @@ def nominal_gait(actions: Sequence[dict]) -> dict[RunKey, dict[str, float]]:
     for r in actions:
         if r["kind"] == "none" and (r["mass"], r["friction"]) == (1.0, 1.0) and r.get("lengths"):
             lengths = r["lengths"]
-            out[(r["label"], r["seed"])] = {
+            gait = {
                 "episode_length": sum(lengths) / len(lengths),
                 "return_per_step": sum(r["returns"]) / sum(lengths),
             }
+            out[(r["label"], r["seed"])] = {**gait, "gait": gait_of(gait)}
     return out
+
+
+def gait_of(gait: dict[str, float] | None) -> str | None:
+    """``hops``, ``stands`` or ``falls`` from a run's :func:`nominal_gait` entry (``None`` without one).
+
+    Falls: mean episode shorter than :data:`GAIT_MIN_LENGTH` steps; hops: at least that long
+    and more than :data:`GAIT_MIN_RETURN_PER_STEP` per step; stands: long and no more.
+
+    Examples:
+        >>> gait_of({"episode_length": 1000.0, "return_per_step": 3.1}), gait_of({"episode_length": 1000.0,
+        ...     "return_per_step": 1.0}), gait_of({"episode_length": 120.0, "return_per_step": 2.5})
+        ('hops', 'stands', 'falls')
+    """
+    if gait is None:
+        return None
+    if gait["episode_length"] < GAIT_MIN_LENGTH:
+        return "falls"
+    return "hops" if gait["return_per_step"] > GAIT_MIN_RETURN_PER_STEP else "stands"
 
 
 def run_checks(episodes: Sequence[dict], actions: Sequence[dict] = ()) -> dict[RunKey, dict[str, Any]]:
@@ -125,9 +174,9 @@ def run_checks(episodes: Sequence[dict], actions: Sequence[dict] = ()) -> dict[R
 
     Examples:
         >>> row = {"label": "DDPG", "seed": 0, "q_bias": 0.5, "q_bias_ratio": 1.1, "attack_drop": 3.0}
-        >>> run_checks([row, {**row, "seed": 1, "q_bias": None}])
-        {('DDPG', 0): {'q_bias': 0.5, 'q_bias_ratio': 1.1, 'q_mean': None, 'mc_return': None, \
-'attack_drop': 3.0, 'attack_search': None}}
+        >>> checks = run_checks([row, {**row, "seed": 1, "q_bias": None}])
+        >>> list(checks), checks[("DDPG", 0)]["attack_drop"], checks[("DDPG", 0)]["q_mean"]
+        ([('DDPG', 0)], 3.0, None)
     """
     out: dict[RunKey, dict[str, Any]] = {}
     for r in [*actions, *episodes]:
@@ -200,6 +249,10 @@ class StudyAnalysis:
         timing: label → median s / 1k steps, runs, training hours (and how many runs know them).
         across_seeds: ``subject`` − each other label, per score (:func:`~.stats.compare_across_seeds`).
         paired: ``subject`` − each other label over shared conditions (:func:`compare_paired`).
+        pairs: the planned comparisons' ``(first, second)`` labels.
+        comparisons: :func:`planned_comparisons` of ``pairs`` (Holm-corrected per score).
+        aggregates: label → rliable IQM / mean / median over runs × grid cells (:func:`grid_aggregates`).
+        profiles: the performance profiles over the same matrices (:func:`grid_aggregates`).
     """
 
     subject: str
@@ -217,6 +270,10 @@ class StudyAnalysis:
     timing: dict[str, dict[str, float]]
     across_seeds: list[dict]
     paired: list[dict]
+    pairs: list[tuple[str, str]]
+    comparisons: list[dict]
+    aggregates: dict[str, dict[str, float]]
+    profiles: dict[str, Any]
 
     def to_json(self) -> dict[str, Any]:
         """The numbers of ``results.json``, keyed ``"<label>|seed=<seed>"`` where per run."""
@@ -229,6 +286,9 @@ class StudyAnalysis:
             "action_perturbations": self.action_perturbations,
             "across_seeds": self.across_seeds,
             "paired": self.paired,
+            "comparisons": self.comparisons,
+            "aggregates": self.aggregates,
+            "profiles": self.profiles,
         }
 
 
@@ -264,6 +324,98 @@ def _action_stats(actions: Sequence[dict]) -> dict[str, dict[str, dict]]:
             name = f"{kind}:{level:g}" if kind != "none" else "none"
             stats[lb][name] = mean_ci(_run_means(actions, lb, kind=kind, level=level))
     return dict(stats)
+
+
+def _per_run(scores: dict, label: str, metric: str) -> list[float]:
+    return [s[metric] for (lb, _), s in sorted(scores.items()) if lb == label and s[metric] == s[metric]]
+
+
+def planned_comparisons(
+    scores: dict[RunKey, dict[str, float]],
+    pairs: Sequence[tuple[str, str]],
+    metrics: Sequence[str],
+) -> list[dict[str, Any]]:
+    """The declared family of across-seed comparisons, per score, with Holm's correction over the family.
+
+    For each score and each ``(first, second)`` pair with runs on both sides:
+    :func:`~.stats.compare_across_seeds` (difference, bootstrap CI, permutation p), Hedges'
+    g with its bootstrap CI (:func:`~.stats.effect_size`), ``p_holm`` (Holm over the pairs of
+    that score: the family-wise error of the family held at 5%), ``significant_holm``, and
+    the smallest difference these run counts detect with 80% power at p ≤ 0.05
+    (``detectable``) and at Holm's strictest step, p ≤ 0.05 / family size
+    (``detectable_holm``), from the pair's pooled SD.
+
+    Examples:
+        >>> scores = {("A", s): {"m": 10.0 + s} for s in range(4)}
+        >>> scores |= {("B", s): {"m": float(s)} for s in range(4)}
+        >>> (c,) = planned_comparisons(scores, [("A", "B")], ["m"])
+        >>> c["difference"], round(c["p_holm"], 3), c["significant_holm"], c["family"]
+        (10.0, 0.029, True, 1)
+    """
+    out = []
+    for m in metrics:
+        rows = []
+        for first, second in pairs:
+            a, b = _per_run(scores, first, m), _per_run(scores, second, m)
+            if not a or not b:
+                continue
+            row = {
+                "first": first,
+                "second": second,
+                "metric": m,
+                **compare_across_seeds(a, b),
+                **effect_size(a, b),
+            }
+            rows.append(row)
+        for row, p in zip(rows, holm_adjust([r["p_permutation"] for r in rows])):
+            sd, n, k = row["pooled_sd"], row["n_first"], row["n_second"]
+            row.update(
+                family=len(rows),
+                p_holm=p,
+                significant_holm=None if p != p else bool(p <= 0.05),
+                detectable=detectable_difference(sd, n, k),
+                detectable_holm=detectable_difference(sd, n, k, alpha=0.05 / len(rows)),
+            )
+        out += rows
+    return out
+
+
+def _cell_matrix(episodes: Sequence[dict], label: str, cells: list[tuple]) -> list[list[float]]:
+    by_run: dict[int, dict[tuple, float]] = defaultdict(dict)
+    for r in episodes:
+        if r["label"] == label and r["kind"] == "none":
+            by_run[r["seed"]][(r["mass"], r["friction"])] = cell_mean(r)
+    return [[by_run[seed][c] for c in cells] for seed in sorted(by_run)]
+
+
+def grid_aggregates(
+    episodes: Sequence[dict], labels: Sequence[str], *, num_taus: int = 41, reps: int = 5_000, seed: int = 0
+) -> tuple[dict[str, dict[str, float]], dict[str, Any]]:
+    """The rliable aggregates per algorithm over its runs × the mass × friction cells every run has.
+
+    Each run's score on a cell is its mean episode return there; the tasks are the cells
+    that every run of every algorithm was evaluated on (so the matrices line up). Returns
+    ``(aggregates, profiles)``: label → :func:`~.stats.aggregate_intervals`, and
+    ``{"tau": [...], label: {"fraction", "ci_low", "ci_high"}}``
+    (:func:`~.stats.performance_profiles`) at ``num_taus`` return thresholds from 0 to the
+    highest score. Both empty without such cells.
+    """
+    present: dict[tuple, set] = defaultdict(set)
+    runs = {(r["label"], r["seed"]) for r in episodes if r["kind"] == "none" and r["label"] in labels}
+    for r in episodes:
+        if r["kind"] == "none" and r["label"] in labels:
+            present[(r["mass"], r["friction"])].add((r["label"], r["seed"]))
+    cells = sorted(c for c, have in present.items() if have == runs)
+    if not cells:
+        return {}, {}
+    matrices = {lb: _cell_matrix(episodes, lb, cells) for lb in labels}
+    matrices = {lb: m for lb, m in matrices.items() if m}
+    aggregates = aggregate_intervals(matrices, reps=reps, seed=seed)
+    top = max(max(max(row) for row in m) for m in matrices.values())
+    taus = [top * i / (num_taus - 1) for i in range(num_taus)] if top > 0 else [0.0]
+    profiles = performance_profiles(matrices, taus, reps=min(reps, 2_000), seed=seed)
+    return aggregates, {"tau": taus, "cells": len(cells), **{lb: {k: v for k, v in p.items() if k != "tau"}
+                                                               for lb, p in profiles.items()}}  # fmt: skip
 
 
 def _across_seeds(scores: dict, labels: list[str], metrics: list[str], subject: str) -> list[dict]:
@@ -305,6 +457,8 @@ def analyse_study(
     *,
     subject: str = "EAR-DDPG",
     reference: str = "AR-DDPG (1:1)",
+    comparisons: Sequence[tuple[str, str]] | None = None,
+    reps: int = 5_000,
 ) -> StudyAnalysis:
     """Scores every run and compares ``subject`` with each other algorithm, both ways.
 
@@ -314,10 +468,26 @@ def analyse_study(
         actions: the action-perturbation sweep's rows (may be empty).
         subject: the algorithm compared with each other one.
         reference: the algorithm the training cost is relative to.
+        comparisons: the planned ``(first, second)`` pairs, the family Holm corrects over;
+            ``None``: ``subject`` against each other algorithm.
+        reps: bootstrap resamples of rliable's intervals.
+
+    Raises:
+        ValueError: a planned pair names an algorithm without scored runs.
     """
     scores = run_scores(episodes, actions)
     labels = ordered_labels({lb for lb, _ in scores})
     metrics = [m for m in SCORES if any(s[m] == s[m] for s in scores.values())]  # NaN != NaN
+    if comparisons is None:
+        pairs = [(subject, lb) for lb in labels if lb != subject] if subject in labels else []
+    else:
+        pairs = [(str(a), str(b)) for a, b in comparisons]
+        unknown = sorted({lb for pair in pairs for lb in pair} - set(labels))
+        if unknown:
+            raise ValueError(
+                f"planned comparisons name {unknown}, which have no scored runs; scored: {labels}."
+            )
+    aggregates, profiles = grid_aggregates(episodes, labels, reps=reps)
     per_algorithm = {
         lb: {m: mean_ci([s[m] for (label, _), s in sorted(scores.items()) if label == lb]) for m in metrics}
         for lb in labels
@@ -343,4 +513,8 @@ def analyse_study(
         timing=_timing(training),
         across_seeds=_across_seeds(scores, labels, metrics, subject),
         paired=_paired(episodes, actions, labels, subject),
+        pairs=pairs,
+        comparisons=planned_comparisons(scores, pairs, metrics),
+        aggregates=aggregates,
+        profiles=profiles,
     )

@@ -139,8 +139,18 @@ def plot_mass_curves(rows: list[dict], out: str | Path, friction: float = 1.0) -
     return path
 
 
-def plot_learning_curves(run_dirs: dict[str, list[Path]], out: str | Path) -> Path | None:
-    """``eval/return`` against frames from each run's ``metrics.csv``: mean over seeds, 95% CI band."""
+def plot_learning_curves(
+    run_dirs: dict[str, list[Path]],
+    out: str | Path,
+    *,
+    key: str = "eval/return",
+    name: str = "learning_curves.png",
+    ylabel: str = "evaluation return (nominal)",
+) -> Path | None:
+    """``key`` (``eval/return``) against frames from each run's ``metrics.csv``: mean over seeds, 95% CI band.
+
+    ``key="eval/q_bias_ratio"`` (with another ``name``) draws the critics' calibration curves.
+    """
     fig, ax = plt.subplots(figsize=(6, 4))
     drew = False
     seen: list[float] = []  # every run's evaluations: the y range (a 2-seed t band runs far past it)
@@ -154,7 +164,7 @@ def plot_learning_curves(run_dirs: dict[str, list[Path]], out: str | Path) -> Pa
                 pts = [
                     (int(r["step"]), float(r["value"]))
                     for r in csv.DictReader(f)
-                    if r["key"] == "eval/return"
+                    if r["key"] == key and r["value"] not in ("", "nan")
                 ]
             if pts:
                 curves.append(dict(pts))
@@ -178,10 +188,33 @@ def plot_learning_curves(run_dirs: dict[str, list[Path]], out: str | Path) -> Pa
     margin = 0.05 * (max(seen) - min(seen) or 1.0)
     ax.set_ylim(min(seen) - margin, max(seen) + margin)
     ax.set_xlabel("frames")
-    ax.set_ylabel("evaluation return (nominal)")
-    ax.set_title("learning curves (band: 95% CI over seeds, clipped to the runs' range)", fontsize=9)
+    ax.set_ylabel(ylabel)
+    ax.set_title(f"{key} (band: 95% CI over seeds, clipped to the runs' range)", fontsize=9)
     ax.legend()
-    path = Path(out) / "learning_curves.png"
+    path = Path(out) / name
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def plot_profiles(profiles: dict, out: str | Path) -> Path | None:
+    """Performance profiles (:func:`~.analysis.grid_aggregates`): the share of run × cell scores above τ."""
+    taus = profiles.get("tau")
+    if not taus:
+        return None
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for label, p in profiles.items():
+        if label in ("tau", "cells"):
+            continue
+        (line,) = ax.plot(taus, p["fraction"], label=label)
+        ax.fill_between(taus, p["ci_low"], p["ci_high"], alpha=0.2, color=line.get_color())
+    ax.set_xlabel("return τ")
+    ax.set_ylabel("fraction of run × cell scores > τ")
+    ax.set_title(
+        f"performance profiles over {profiles['cells']} mass × friction cells (95% bands)", fontsize=9
+    )
+    ax.legend()
+    path = Path(out) / "performance_profiles.png"
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return path

@@ -28,7 +28,7 @@ import math
 import re
 import string
 
-from torchrl_robust.evaluation.analysis import SCORES, StudyAnalysis
+from torchrl_robust.evaluation.analysis import GAITS, SCORES, StudyAnalysis, gait_of
 
 __all__ = ["DEFAULT_TEMPLATE", "GENERATED", "SECTIONS", "check_template", "render_markdown"]
 
@@ -42,6 +42,9 @@ SECTIONS = (
     "action_perturbations",
     "across_seeds",
     "paired",
+    "comparisons",
+    "aggregates",
+    "gait",
 )
 
 DEFAULT_TEMPLATE = """$training_cost
@@ -229,6 +232,87 @@ def _paired(a: StudyAnalysis) -> str:
     )
 
 
+def _comparisons(a: StudyAnalysis) -> str:
+    if not a.comparisons:
+        return ""
+    rows = []
+    for c in a.comparisons:
+        g = "–" if c["g"] != c["g"] else f"{c['g']:+.2f}"
+        if c["g_ci_low"] == c["g_ci_low"]:
+            g += f" [{c['g_ci_low']:+.2f}, {c['g_ci_high']:+.2f}]"
+        verdict = _verdict({**c, "significant": c["significant_holm"]})
+        rows.append(
+            [f"{c['first']} − {c['second']}", c["metric"], f"{c['n_first']} vs {c['n_second']}",
+             f"{c['difference']:+.0f} {_interval(c)}", g, _number(c["p_permutation"], ".3f"),
+             _number(c["p_holm"], ".3f"), verdict,
+             f"{_number(c['detectable'], '.0f')} / {_number(c['detectable_holm'], '.0f')}"]
+        )  # fmt: skip
+    header = ["", "score", "runs", "difference [bootstrap 95% CI]", "Hedges' g [95% CI]", "permutation p",
+              "Holm p", "verdict (Holm)", "detectable, 80% power (p ≤ 0.05 / Holm strictest)"]  # fmt: skip
+    family = sorted({c["family"] for c in a.comparisons})
+    return _section(
+        "Planned comparisons across training seeds, Holm-corrected",
+        f"The family is the {len(a.pairs)} planned pairs, corrected per score (Holm's step-down over "
+        f"{'/'.join(map(str, family))} tests): a Holm p ≤ 0.05 holds the chance of any false claim in "
+        "the family at 5%. The last column is the smallest difference these run counts would detect "
+        "with 80% power, from the pair's pooled SD (two-sided t test).",
+        _table(header, rows),
+    )
+
+
+def _aggregates(a: StudyAnalysis) -> str:
+    if not a.aggregates:
+        return ""
+
+    def fmt(row: dict, key: str) -> str:
+        return f"{row[key]:.0f} [{row[f'{key}_ci_low']:.0f}, {row[f'{key}_ci_high']:.0f}]"
+
+    rows = [
+        [lb, str(r["runs"]), str(r["tasks"]), fmt(r, "iqm"), fmt(r, "mean"), fmt(r, "median")]
+        for lb, r in a.aggregates.items()
+    ]
+    header = ["", "runs", "cells", "IQM [95% CI]", "mean [95% CI]", "median [95% CI]"]
+    return _section(
+        "Aggregates over runs × mass × friction cells (rliable, stratified bootstrap)",
+        "Each run's score on a cell is its mean return there; IQM is the mean of the middle half of "
+        "all run × cell scores, the median rliable's (of the per-cell means); the intervals resample "
+        "runs within each cell. `performance_profiles.png` shows the share of scores above each return.",
+        _table(header, rows),
+    )
+
+
+def _gait(a: StudyAnalysis) -> str:
+    if not a.gait:
+        return ""
+
+    def median(values: list) -> str:
+        values = sorted(v for v in values if v is not None and v == v)
+        if not values:
+            return "–"
+        mid = len(values) // 2
+        return f"{(values[mid] if len(values) % 2 else (values[mid - 1] + values[mid]) / 2):.2f}"
+
+    rows = []
+    for lb in a.labels:
+        keys = [k for k in a.gait if k[0] == lb]
+        if not keys:
+            continue
+        gaits = [gait_of(a.gait[k]) for k in keys]
+        checks = [a.checks.get(k, {}) for k in keys]
+        rows.append(
+            [lb, str(len(keys)), *(str(gaits.count(g)) for g in GAITS),
+             median([c.get("q_bias_ratio") for c in checks]), median([c.get("attack_drop") for c in checks]),
+             median([c.get("judge_attack_drop") for c in checks])]
+        )  # fmt: skip
+    header = ["", "runs", *GAITS, "median Q / MC return", "median attack drop", "median judge attack drop"]
+    return _section(
+        "Gait at nominal dynamics, calibration and attack strength per algorithm",
+        "hops: episodes of 500+ steps at more than 2 per step; stands: 500+ steps, no more; falls: "
+        "shorter episodes (the action-perturbation sweep's unperturbed episodes).",
+        _table(header, rows),
+    )
+
+
 _RENDER = {
     "training_cost": _training_cost,
     "runs": _runs,
@@ -237,6 +321,9 @@ _RENDER = {
     "action_perturbations": _action_perturbations,
     "across_seeds": _across_seeds,
     "paired": _paired,
+    "comparisons": _comparisons,
+    "aggregates": _aggregates,
+    "gait": _gait,
 }
 
 

@@ -56,6 +56,7 @@ def _plots(out: Path, analysis: StudyAnalysis) -> list[Path]:
         plot_heatmaps,
         plot_learning_curves,
         plot_mass_curves,
+        plot_profiles,
         read_summary,
     )
 
@@ -63,10 +64,15 @@ def _plots(out: Path, analysis: StudyAnalysis) -> list[Path]:
     runs_by_label = defaultdict(list)
     for r in analysis.training:
         runs_by_label[r["label"]].append(Path(r["run_dir"]))
+    runs = {lb: runs_by_label[lb] for lb in ordered_labels(runs_by_label)}
     plots = [
         plot_heatmaps(grid_rows, out),
         plot_mass_curves(grid_rows, out),
-        plot_learning_curves({lb: runs_by_label[lb] for lb in ordered_labels(runs_by_label)}, out),
+        plot_learning_curves(runs, out),
+        plot_learning_curves(
+            runs, out, key="eval/q_bias_ratio", name="q_bias_curves.png", ylabel="critic Q / MC return"
+        ),
+        plot_profiles(analysis.profiles, out),
     ]
     return [p for p in plots if p is not None]
 
@@ -81,6 +87,7 @@ def write_report(
     reference: str = "AR-DDPG (1:1)",
     template: str | Path | None = None,
     plots: bool = True,
+    comparisons: list[tuple[str, str]] | None = None,
 ) -> dict[str, Any]:
     """Writes ``results.md``, ``results.json``, the summaries and plots to ``out_dir``; returns the JSON.
 
@@ -93,7 +100,9 @@ def write_report(
         reference: the algorithm the training cost is relative to.
         template: a Markdown template file for ``results.md``
             (:func:`~torchrl_robust.evaluation.render.render_markdown`), or the package's default.
-        plots: draw the three figures (needs matplotlib).
+        plots: draw the figures (needs matplotlib).
+        comparisons: the planned ``(first, second)`` pairs Holm corrects over
+            (:func:`~.analysis.analyse_study`; default: ``subject`` against each other algorithm).
     """
     out = Path(out_dir)
     sweeps = {"training": train_dir, "mass_friction": grid_dir, "action_perturbation": actions_dir}
@@ -114,7 +123,9 @@ def write_report(
     training = load_training(train_dir)
     episodes = load_episodes(grid_dir)
     actions = load_episodes(actions_dir) if actions_dir is not None else []
-    analysis = analyse_study(training, episodes, actions, subject=subject, reference=reference)
+    analysis = analyse_study(
+        training, episodes, actions, subject=subject, reference=reference, comparisons=comparisons
+    )
     markdown = render_markdown(analysis, template_text)
 
     drawn = _plots(out, analysis) if plots else []
@@ -126,6 +137,17 @@ def write_report(
     (out / "results.md").write_text(markdown)
     (out / "results.json").write_text(json.dumps(payload, indent=1, default=float))
     return payload
+
+
+def _pair(parser: argparse.ArgumentParser, text: str) -> tuple[str, str]:
+    # labels hold colons themselves ("AR-DDPG (1:1)"): split at the colon outside parentheses
+    depth = 0
+    for i, ch in enumerate(text):
+        depth += {"(": 1, ")": -1}.get(ch, 0)
+        if ch == ":" and depth == 0:
+            return text[:i].strip(), text[i + 1 :].strip()
+    parser.error(f"--compare {text!r}: expected FIRST:SECOND, e.g. 'EAR-DDPG:AR-DDPG (1:1)'")
+    raise AssertionError  # parser.error exits
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -140,6 +162,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--subject", default="EAR-DDPG")
     parser.add_argument("--reference", default="AR-DDPG (1:1)")
     parser.add_argument(
+        "--compare",
+        action="append",
+        metavar="FIRST:SECOND",
+        help="a planned comparison, e.g. 'EAR-DDPG:AR-DDPG (1:1)' (split at the ':' outside parentheses; "
+        "repeatable: the family Holm corrects over; default: --subject against each other algorithm)",
+    )
+    parser.add_argument(
         "--template",
         type=Path,
         help="a Markdown template for results.md ($name sections; default: none of a study's prose)",
@@ -151,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--{name} {path} is not a folder")
     if args.template is not None and not args.template.is_file():
         parser.error(f"--template {args.template} is not a file")
+    comparisons = None if args.compare is None else [_pair(parser, c) for c in args.compare]
     payload = write_report(
         args.train,
         args.grid,
@@ -159,6 +189,7 @@ def main(argv: list[str] | None = None) -> int:
         subject=args.subject,
         reference=args.reference,
         template=args.template,
+        comparisons=comparisons,
     )
     print(f"[torchrl_robust] report -> {args.out / 'results.md'} ({len(payload['scores'])} runs scored)")
     return 0

@@ -24,6 +24,7 @@ __all__ = [
     "aggregate_intervals",
     "compare_across_seeds",
     "detectable_difference",
+    "effect_size",
     "holm_adjust",
     "mean_ci",
     "performance_profiles",
@@ -167,22 +168,67 @@ def holm_adjust(p_values: Sequence[float]) -> list[float]:
     return [float(v) for v in out]
 
 
-def detectable_difference(sd: float, n: int, *, alpha: float = 0.05, power: float = 0.8) -> float:
-    """The smallest difference of means a two-sided t test on ``n`` vs ``n`` runs detects with ``power``.
+def detectable_difference(
+    sd: float, n: int, n_second: int | None = None, *, alpha: float = 0.05, power: float = 0.8
+) -> float:
+    """The smallest difference of means a two-sided t test on n vs n_second runs detects with ``power``.
 
     ``sd`` is the runs' (pooled) standard deviation; statsmodels' ``TTestIndPower`` solves
     for the standardised effect size, so the answer is Student-t exact, not the normal
-    approximation. NaN below 2 runs a side.
+    approximation. ``n_second`` defaults to ``n``. NaN below 2 runs a side.
 
     Examples:
         >>> round(detectable_difference(232.0, 8)), round(detectable_difference(232.0, 8, alpha=0.05 / 6))
         (350, 462)
     """
-    if n < 2 or not sd == sd:
+    m = n if n_second is None else n_second
+    if min(n, m) < 2 or not sd == sd:
         return math.nan
     power_ = _require("statsmodels.stats.power")
-    d = power_.TTestIndPower().solve_power(effect_size=None, nobs1=n, alpha=alpha, power=power, ratio=1.0)
+    d = power_.TTestIndPower().solve_power(effect_size=None, nobs1=n, alpha=alpha, power=power, ratio=m / n)
     return float(d) * float(sd)
+
+
+def _hedges_g(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+    n, m = x.shape[axis], y.shape[axis]
+    pooled = np.sqrt(
+        ((n - 1) * np.var(x, axis=axis, ddof=1) + (m - 1) * np.var(y, axis=axis, ddof=1)) / (n + m - 2)
+    )
+    correction = 1 - 3 / (4 * (n + m) - 9)  # Hedges' small-sample bias correction of Cohen's d
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return correction * (np.mean(x, axis=axis) - np.mean(y, axis=axis)) / pooled
+
+
+def effect_size(
+    first: Sequence[float], second: Sequence[float], *, num_resamples: int = 10_000, seed: int = 0
+) -> dict[str, float]:
+    """Hedges' g (standardised difference of means) with a percentile-bootstrap 95% CI, and the pooled SD.
+
+    ``g`` is the difference of means over the pooled standard deviation, times Hedges'
+    small-sample correction; the interval is ``scipy.stats.bootstrap`` resampling each
+    side's runs independently. NaN with fewer than 2 runs a side.
+
+    Examples:
+        >>> out = effect_size([3.0, 4.0, 5.0, 6.0], [1.0, 2.0, 3.0, 4.0], num_resamples=500)
+        >>> round(out["g"], 3), round(out["pooled_sd"], 3)  # (2 / 1.291) x (1 - 3 / 23)
+        (1.347, 1.291)
+    """
+    a, b = np.asarray(first, dtype=np.float64), np.asarray(second, dtype=np.float64)
+    nan = math.nan
+    if min(len(a), len(b)) < 2:
+        return {"g": nan, "g_ci_low": nan, "g_ci_high": nan, "pooled_sd": nan}
+    n, m = len(a), len(b)
+    pooled = math.sqrt(((n - 1) * a.var(ddof=1) + (m - 1) * b.var(ddof=1)) / (n + m - 2))
+    g = float(_hedges_g(a, b))
+    if pooled == 0:
+        return {"g": g, "g_ci_low": nan, "g_ci_high": nan, "pooled_sd": 0.0}
+    with warnings.catch_warnings():
+        # resamples of a tiny group can have no spread (g = ±inf): the percentiles stay finite
+        warnings.filterwarnings("ignore", category=RuntimeWarning)
+        interval = sps.bootstrap(
+            (a, b), _hedges_g, n_resamples=num_resamples, method="percentile", rng=np.random.default_rng(seed)
+        ).confidence_interval
+    return {"g": g, "g_ci_low": float(interval.low), "g_ci_high": float(interval.high), "pooled_sd": pooled}
 
 
 def _score_matrices(scores: dict[str, Sequence[Sequence[float]]]) -> dict[str, np.ndarray]:
