@@ -1,6 +1,6 @@
 """A study's durable record: its sweeps' small files, without the replay buffers, kept in git.
 
-``python -m torchrl_robust.evaluation.record --train <sweep> [--sweep NAME=<sweep> ...] --out <dir>``
+``python -m torchrl_robust.evaluation.record [--train <sweep>] [--sweep NAME=<sweep> ...] --out <dir>``
 
 A training run's folder is mostly its replay buffer (88 MB for a 300k-frame Hopper run);
 the rest is a few hundred kB. The record keeps that rest, in the sweeps' own layout
@@ -154,7 +154,7 @@ def record_sweep(sweep_dir: str | Path, out_dir: str | Path, *, training: bool) 
 def main(argv: list[str] | None = None) -> int:
     """CLI: see the module docstring."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--train", type=Path, required=True, help="the training sweep folder")
+    parser.add_argument("--train", type=Path, help="the training sweep folder (recorded under <out>/train)")
     parser.add_argument(
         "--sweep",
         action="append",
@@ -164,7 +164,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--out", type=Path, required=True, help="the record folder")
     args = parser.parse_args(argv)
-    sweeps = {"train": (args.train, True)}
+    if args.train is None and not args.sweep:
+        parser.error("nothing to record: give --train and/or --sweep NAME=DIR")
+    # evaluation sweeps can be recorded after their training runs were (from another session)
+    sweeps = {} if args.train is None else {"train": (args.train, True)}
     for item in args.sweep:
         name, sep, path = item.partition("=")
         if not sep or not name or name == "train":

@@ -3,10 +3,14 @@
 #   bash docs/results/hopper-v4-v2/train.sh <setting> <first-seed> <last-seed>
 #   e.g. bash docs/results/hopper-v4-v2/train.sh ddpg 0 7      # 8 seeds in one process, ~2 h on a free core
 #        bash docs/results/hopper-v4-v2/train.sh ear_ddpg 0 2  # EAR/AR: at most 4 seeds per job (DESIGN.md)
-# Seed s of <setting> lands in $OUT/train/<setting>/seed-<s>/, exactly as a single run with seed=s would;
-# jobs of the same setting with other seeds (later sessions) add seed folders beside it. Record each job as
-# soon as it ends (the record is in git; $OUT and its replay buffers do not survive the session):
+# Seed s of <setting> lands in $OUT/<group>/<setting>/seed-<s>/, exactly as a single run with seed=s would;
+# jobs of the same setting with other seeds (later sessions) add seed folders beside it. The groups are
+# reported apart, because a report pools runs by algorithm: train (the 64-64 study), train-author (the
+# paper's own settings, +preset=ear_author) and judges (one independently trained critic per family, seed
+# 100, that searches the judge_vertex attacks). Record each job as soon as it ends (the record is in git;
+# $OUT and its replay buffers do not survive the session):
 #   python -m torchrl_robust.evaluation.record --train "$OUT/train" --out docs/results/hopper-v4-v2/record
+#   (train-author: --out .../record/author; judges: --out .../record/judges; each gets its own train/)
 # Design, budget and power: DESIGN.md. Every setting: Hopper-v4, alpha = 0.1, 500k frames, 64-64 networks
 # (the +preset=ear_author settings keep their own 400-300), the project's default LayerNorm critic.
 set -euo pipefail
@@ -22,6 +26,7 @@ COMMON=(env=Hopper-v4 alpha=0.1 train.total_frames=500000 train.eval_every=50000
         train.checkpoint_every=100000 logger=csv threads=1 "seeds=$seeds")
 NET64=("network.actor_cells=[64,64]" "network.critic_cells=[64,64]")
 
+group=train
 case "$setting" in
   ddpg)            args=(algo=ddpg "${NET64[@]}") ;;
   ar_ddpg_10)      args=(algo=ar_ddpg_10 "${NET64[@]}") ;;
@@ -30,11 +35,13 @@ case "$setting" in
   td3)             args=(algo=td3 "${NET64[@]}") ;;
   ar_td3_1)        args=(algo=ar_td3 "${NET64[@]}") ;;
   ear_td3)         args=(algo=ear_td3 "${NET64[@]}") ;;
-  ear_ddpg_author) args=(algo=ear_ddpg +preset=ear_author) ;;
-  ar_ddpg_1_author) args=(algo=ar_ddpg algo.update_ratio=1 +preset=ear_author) ;;
+  ear_ddpg_author) args=(algo=ear_ddpg +preset=ear_author); group=train-author ;;
+  ar_ddpg_1_author) args=(algo=ar_ddpg algo.update_ratio=1 +preset=ear_author); group=train-author ;;
+  judge_ddpg)      args=(algo=ddpg "${NET64[@]}"); group=judges ;;   # the DDPG family's judge: seed 100
+  judge_td3)       args=(algo=td3 "${NET64[@]}"); group=judges ;;    # the TD3 family's judge: seed 100
   *) echo "unknown setting '$setting' (see the case list in $0)" >&2; exit 2 ;;
 esac
 
-dir="$OUT/train/$setting"
+dir="$OUT/$group/$setting"
 echo "[hopper-v4-v2] $setting seeds $seeds -> $dir"
 python run.py "${COMMON[@]}" "${args[@]}" "hydra.run.dir=$dir"
