@@ -400,8 +400,14 @@ def test_planned_comparisons_are_holm_corrected_with_effect_sizes_and_power():
         "0",
     ]  # hops/stands/falls
     assert "Holm-corrected" in md and "IQM" in md
-    with pytest.raises(ValueError, match=r"name \['D'\]"):
-        analyse_study([], episodes, actions, comparisons=[("A", "D")], reps=10)
+    # a planned pair without runs yet still counts in the family: the corrections never get laxer
+    partial = analyse_study([], episodes, actions, comparisons=[*pairs, ("A", "D")], reps=50)
+    partial_grid = [c for c in partial.comparisons if c["metric"] == "grid_mean"]
+    assert len(partial_grid) == 3 and {c["family"] for c in partial_grid} == {4}
+    assert all(c["p_holm"] >= g["p_holm"] for c, g in zip(partial_grid, grid))
+    assert "without runs on both sides yet (in the family as p = 1): A − D." in render_markdown(
+        partial, "$comparisons"
+    )
     parser = __import__("argparse").ArgumentParser()
     assert _pair(parser, "EAR-DDPG:AR-DDPG (1:1)") == ("EAR-DDPG", "AR-DDPG (1:1)")
     assert _pair(parser, "AR-DDPG (1:1):DDPG") == ("AR-DDPG (1:1)", "DDPG")

@@ -339,11 +339,13 @@ def planned_comparisons(
 
     For each score and each ``(first, second)`` pair with runs on both sides:
     :func:`~.stats.compare_across_seeds` (difference, bootstrap CI, permutation p), Hedges'
-    g with its bootstrap CI (:func:`~.stats.effect_size`), ``p_holm`` (Holm over the pairs of
-    that score: the family-wise error of the family held at 5%), ``significant_holm``, and
-    the smallest difference these run counts detect with 80% power at p ≤ 0.05
+    g with its bootstrap CI (:func:`~.stats.effect_size`), ``p_holm`` (Holm over the planned
+    pairs of that score: the family-wise error of the family held at 5%), ``significant_holm``,
+    and the smallest difference these run counts detect with 80% power at p ≤ 0.05
     (``detectable``) and at Holm's strictest step, p ≤ 0.05 / family size
-    (``detectable_holm``), from the pair's pooled SD.
+    (``detectable_holm``), from the pair's pooled SD. ``family`` is the number of planned
+    pairs: a pair without runs yet counts as a test that rejects nothing (p = 1), so a
+    partial study's corrections are those of the whole plan, never laxer.
 
     Examples:
         >>> scores = {("A", s): {"m": 10.0 + s} for s in range(4)}
@@ -367,14 +369,16 @@ def planned_comparisons(
                 **effect_size(a, b),
             }
             rows.append(row)
-        for row, p in zip(rows, holm_adjust([r["p_permutation"] for r in rows])):
+        missing = [1.0] * (len(pairs) - len(rows))  # planned, not run yet: p = 1 keeps the family size
+        adjusted = holm_adjust([r["p_permutation"] for r in rows] + missing)
+        for row, p in zip(rows, adjusted):
             sd, n, k = row["pooled_sd"], row["n_first"], row["n_second"]
             row.update(
-                family=len(rows),
+                family=len(pairs),
                 p_holm=p,
                 significant_holm=None if p != p else bool(p <= 0.05),
                 detectable=detectable_difference(sd, n, k),
-                detectable_holm=detectable_difference(sd, n, k, alpha=0.05 / len(rows)),
+                detectable_holm=detectable_difference(sd, n, k, alpha=0.05 / len(pairs)),
             )
         out += rows
     return out
@@ -472,8 +476,9 @@ def analyse_study(
             ``None``: ``subject`` against each other algorithm.
         reps: bootstrap resamples of rliable's intervals.
 
-    Raises:
-        ValueError: a planned pair names an algorithm without scored runs.
+    A planned pair naming an algorithm without scored runs (not trained or evaluated yet, or
+    a typo) gets no row and still counts in its family (:func:`planned_comparisons`); the
+    report lists it as planned without runs.
     """
     scores = run_scores(episodes, actions)
     labels = ordered_labels({lb for lb, _ in scores})
@@ -482,11 +487,6 @@ def analyse_study(
         pairs = [(subject, lb) for lb in labels if lb != subject] if subject in labels else []
     else:
         pairs = [(str(a), str(b)) for a, b in comparisons]
-        unknown = sorted({lb for pair in pairs for lb in pair} - set(labels))
-        if unknown:
-            raise ValueError(
-                f"planned comparisons name {unknown}, which have no scored runs; scored: {labels}."
-            )
     aggregates, profiles = grid_aggregates(episodes, labels, reps=reps)
     per_algorithm = {
         lb: {m: mean_ci([s[m] for (label, _), s in sorted(scores.items()) if label == lb]) for m in metrics}

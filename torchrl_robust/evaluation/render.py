@@ -249,13 +249,15 @@ def _comparisons(a: StudyAnalysis) -> str:
         )  # fmt: skip
     header = ["", "score", "runs", "difference [bootstrap 95% CI]", "Hedges' g [95% CI]", "permutation p",
               "Holm p", "verdict (Holm)", "detectable, 80% power (p ≤ 0.05 / Holm strictest)"]  # fmt: skip
-    family = sorted({c["family"] for c in a.comparisons})
+    done = {(c["first"], c["second"]) for c in a.comparisons}
+    missing = ", ".join(f"{x} − {y}" for x, y in a.pairs if (x, y) not in done)
+    note = f" Planned, without runs on both sides yet (in the family as p = 1): {missing}." if missing else ""
     return _section(
         "Planned comparisons across training seeds, Holm-corrected",
-        f"The family is the {len(a.pairs)} planned pairs, corrected per score (Holm's step-down over "
-        f"{'/'.join(map(str, family))} tests): a Holm p ≤ 0.05 holds the chance of any false claim in "
-        "the family at 5%. The last column is the smallest difference these run counts would detect "
-        "with 80% power, from the pair's pooled SD (two-sided t test).",
+        f"The family is the {len(a.pairs)} planned pairs, corrected per score (Holm's step-down): a Holm "
+        "p ≤ 0.05 holds the chance of any false claim in the family at 5%. The last column is the "
+        "smallest difference these run counts would detect with 80% power, from the pair's pooled SD "
+        f"(two-sided t test).{note}",
         _table(header, rows),
     )
 
