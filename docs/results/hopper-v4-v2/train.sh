@@ -16,6 +16,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 OUT="${OUT:-/tmp/hopper-v4-v2}"   # outside the checkout: outputs/ is laid anew every session
+read -r -a TRAIN_ARGS <<< "${TRAIN_OVERRIDES:-}"   # extra Hydra overrides (the tests shrink the budget)
 export WANDB_MODE="${WANDB_MODE:-disabled}"
 setting="${1:?setting: one of the case names below}"
 first="${2:?first seed}"
@@ -44,4 +45,4 @@ esac
 
 dir="$OUT/$group/$setting"
 echo "[hopper-v4-v2] $setting seeds $seeds -> $dir"
-python run.py "${COMMON[@]}" "${args[@]}" "hydra.run.dir=$dir"
+python run.py "${COMMON[@]}" "${args[@]}" "${TRAIN_ARGS[@]}" "hydra.run.dir=$dir"
