@@ -53,15 +53,16 @@ def find_runs(path: str | Path) -> list[Path]:
 def _grid_request(cfg: Config) -> dict[str, Any]:
     """What a grid job's result depends on, besides the checkpoints (``workers`` does not)."""
     g = cfg.grid
-    return {
+    request = {
         "masses": [float(m) for m in g.masses],
         "frictions": [float(f) for f in g.frictions],
         "perturbations": [str(p) for p in g.perturbations],
         "episodes": int(g.episodes),
         "seed": int(g.seed),
         "scale_inertia": bool(g.scale_inertia),
-        "judge": None if g.judge is None else str(g.judge),
     }
+    # only where set: a grid.json written before judges existed still answers a judge-less request
+    return request if g.judge is None else {**request, "judge": str(g.judge)}
 
 
 def _checkpoint_state(run_dir: Path) -> tuple[int, bool] | None:
