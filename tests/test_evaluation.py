@@ -133,6 +133,15 @@ def test_judge_critic_searches_the_attack(trained, tmp_path):
         evaluate_grid(ear, **kwargs)
     with pytest.raises(FileNotFoundError, match="not a run folder"):
         evaluate_grid(ear, judge=tmp_path, **kwargs)
+    # a grid job checks its judge once, before any run: no job of failed entries
+    from torchrl_robust.evaluation.job import run_grid_job
+
+    bad = compose_config(
+        [f"checkpoint={ear}", "grid.perturbations=[none,judge_vertex:0.1]", f"grid.judge={tmp_path}"]
+    )
+    with pytest.raises(ValueError, match="is not a finished run with a checkpoint"):
+        run_grid_job(bad, tmp_path / "job")
+    assert not (tmp_path / "job" / "grid.json").exists()
     with pytest.raises(ValueError, match=r"grid\.judge is unset"):
         validate_config(compose_config(["grid.perturbations=[none,judge_vertex:0.1]"]))
 

@@ -299,3 +299,10 @@ def test_seed_jobs_of_one_setting_record_into_one_folder(tmp_path):
     overrides.write_text(overrides.read_text() + "- optim.gamma=0.9\n")
     with pytest.raises(ValueError, match="different settings"):
         record_sweep(tmp_path / "b", record, training=True)
+    # nor may a single run under that name replace the recorded seeds
+    single = tmp_path / "c" / "ddpg" / ".hydra"
+    single.mkdir(parents=True)
+    (single / "overrides.yaml").write_text("- algo=ddpg\n")
+    with pytest.raises(ValueError, match=r"is a single run, but .* already records seed-stacked seeds"):
+        record_sweep(tmp_path / "c", record, training=True)
+    assert sorted(r["seed"] for r in training_records(record)) == [4, 6]

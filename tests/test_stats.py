@@ -60,7 +60,10 @@ def test_iqm_intervals_are_rliables_reproducible_and_refuse_nan():
             assert row[f"{key}_ci_low"] < row[key] < row[f"{key}_ci_high"]
         assert (row["runs"], row["tasks"]) == (8, 12)
     assert out["a"]["iqm_ci_low"] > out["b"]["iqm_ci_high"]  # 40 apart with 96 scores: separated
+    np.random.seed(123)  # noqa: NPY002 - rliable draws from the global RNG: it must not matter
+    before = np.random.get_state()[1].copy()  # noqa: NPY002
     assert aggregate_intervals(scores, reps=500, seed=3) == out
+    assert (np.random.get_state()[1] == before).all()  # noqa: NPY002 - and the caller's state is kept
     assert aggregate_intervals(scores, reps=500, seed=4)["a"]["iqm_ci_low"] != out["a"]["iqm_ci_low"]
     bad = scores["a"].copy()
     bad[0, 0] = math.nan

@@ -343,9 +343,12 @@ def planned_comparisons(
     pairs of that score: the family-wise error of the family held at 5%), ``significant_holm``,
     and the smallest difference these run counts detect with 80% power at p ≤ 0.05
     (``detectable``) and at Holm's strictest step, p ≤ 0.05 / family size
-    (``detectable_holm``), from the pair's pooled SD. ``family`` is the number of planned
-    pairs: a pair without runs yet counts as a test that rejects nothing (p = 1), so a
-    partial study's corrections are those of the whole plan, never laxer.
+    (``detectable_holm``), from the pair's pooled SD; ``inf`` where the permutation test's
+    smallest possible p (``min_p``: 0.029 at 4 vs 4 runs, 0.0079 at 5 vs 5) is above that
+    level, since then no difference at all can pass. ``family`` is the number of planned
+    pairs: a pair without runs yet, or without a p-value (one run a side), counts as a test
+    that rejects nothing (p = 1), so a partial study's corrections are those of the whole
+    plan, never laxer.
 
     Examples:
         >>> scores = {("A", s): {"m": 10.0 + s} for s in range(4)}
@@ -369,16 +372,22 @@ def planned_comparisons(
                 **effect_size(a, b),
             }
             rows.append(row)
-        missing = [1.0] * (len(pairs) - len(rows))  # planned, not run yet: p = 1 keeps the family size
-        adjusted = holm_adjust([r["p_permutation"] for r in rows] + missing)
-        for row, p in zip(rows, adjusted):
+        # a pair not run yet, or without a p (one run a side), is a test that rejects nothing: p = 1
+        # keeps it in the family, so the others' corrections are those of the whole plan
+        raw = [r["p_permutation"] for r in rows]
+        adjusted = holm_adjust([p if p == p else 1.0 for p in raw] + [1.0] * (len(pairs) - len(rows)))
+        strictest = 0.05 / len(pairs)
+        for row, p, p_raw in zip(rows, adjusted, raw):
             sd, n, k = row["pooled_sd"], row["n_first"], row["n_second"]
             row.update(
                 family=len(pairs),
-                p_holm=p,
-                significant_holm=None if p != p else bool(p <= 0.05),
-                detectable=detectable_difference(sd, n, k),
-                detectable_holm=detectable_difference(sd, n, k, alpha=0.05 / len(pairs)),
+                p_holm=p if p_raw == p_raw else float("nan"),
+                significant_holm=None if p_raw != p_raw else bool(p <= 0.05),
+                # no difference is detectable where the permutation test cannot reach the level at all
+                detectable=detectable_difference(sd, n, k) if row["min_p"] <= 0.05 else float("inf"),
+                detectable_holm=detectable_difference(sd, n, k, alpha=strictest)
+                if row["min_p"] <= strictest
+                else float("inf"),
             )
         out += rows
     return out

@@ -61,8 +61,18 @@ def _grid_request(cfg: Config) -> dict[str, Any]:
         "seed": int(g.seed),
         "scale_inertia": bool(g.scale_inertia),
     }
-    # only where set: a grid.json written before judges existed still answers a judge-less request
-    return request if g.judge is None else {**request, "judge": str(g.judge)}
+    if g.judge is None:  # no key: a grid.json written before judges existed still answers the request
+        return request
+    # checked once here rather than failing every run of the job; the judge's checkpoint is part of
+    # the request, so a judge trained further (or again) is never answered by the old results
+    judge = Path(g.judge)
+    state = _checkpoint_state(judge) if (judge / "config.yaml").exists() else None
+    if state is None or not state[1]:
+        raise ValueError(
+            f"grid.judge={str(judge)!r} is not a finished run with a checkpoint (config.yaml, checkpoints/ "
+            "and a complete result.json): a judge must be a fixed, finished critic."
+        )
+    return {**request, "judge": str(judge), "judge_frames": state[0]}
 
 
 def _checkpoint_state(run_dir: Path) -> tuple[int, bool] | None:

@@ -139,8 +139,19 @@ def record_sweep(sweep_dir: str | Path, out_dir: str | Path, *, training: bool) 
     out = Path(out_dir)
     recorded = []
     for job in job_dirs(sweep_dir):
-        if training and run_dirs_of(job) != [job]:
-            recorded += _record_seed_job(job, out / job.name)
+        stacked = training and run_dirs_of(job) != [job]
+        dest = out / job.name
+        if training and dest.exists() and (run_dirs_of(dest) != [dest]) != stacked:
+            # replacing one with the other would drop the recorded seeds (or the recorded run)
+            kinds = (
+                ("a seed-stacked job", "a single run") if stacked else ("a single run", "seed-stacked seeds")
+            )
+            raise ValueError(
+                f"{job} is {kinds[0]}, but {dest} already records {kinds[1]} under that name: record it "
+                "under another name (another hydra.run.dir) or into another --out."
+            )
+        if stacked:
+            recorded += _record_seed_job(job, dest)
             continue
         done = run_complete(job) if training else (job / GRID_FILE).exists()
         if not done:

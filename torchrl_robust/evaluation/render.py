@@ -232,6 +232,10 @@ def _paired(a: StudyAnalysis) -> str:
     )
 
 
+def _detectable(value: float) -> str:
+    return "unreachable" if value == math.inf else _number(value, ".0f")
+
+
 def _comparisons(a: StudyAnalysis) -> str:
     if not a.comparisons:
         return ""
@@ -245,7 +249,7 @@ def _comparisons(a: StudyAnalysis) -> str:
             [f"{c['first']} − {c['second']}", c["metric"], f"{c['n_first']} vs {c['n_second']}",
              f"{c['difference']:+.0f} {_interval(c)}", g, _number(c["p_permutation"], ".3f"),
              _number(c["p_holm"], ".3f"), verdict,
-             f"{_number(c['detectable'], '.0f')} / {_number(c['detectable_holm'], '.0f')}"]
+             f"{_detectable(c['detectable'])} / {_detectable(c['detectable_holm'])}"]
         )  # fmt: skip
     header = ["", "score", "runs", "difference [bootstrap 95% CI]", "Hedges' g [95% CI]", "permutation p",
               "Holm p", "verdict (Holm)", "detectable, 80% power (p ≤ 0.05 / Holm strictest)"]  # fmt: skip
@@ -255,9 +259,10 @@ def _comparisons(a: StudyAnalysis) -> str:
     return _section(
         "Planned comparisons across training seeds, Holm-corrected",
         f"The family is the {len(a.pairs)} planned pairs, corrected per score (Holm's step-down): a Holm "
-        "p ≤ 0.05 holds the chance of any false claim in the family at 5%. The last column is the "
-        "smallest difference these run counts would detect with 80% power, from the pair's pooled SD "
-        f"(two-sided t test).{note}",
+        "p ≤ 0.05 holds the chance of any false claim among one score's pairs at 5%. The last column is "
+        "the smallest difference these run counts would detect with 80% power, from the pair's pooled SD "
+        "(two-sided t test); unreachable where the permutation test's smallest possible p at these run "
+        f"counts is above the level.{note}",
         _table(header, rows),
     )
 
@@ -304,9 +309,11 @@ def _gait(a: StudyAnalysis) -> str:
         rows.append(
             [lb, str(len(keys)), *(str(gaits.count(g)) for g in GAITS),
              median([c.get("q_bias_ratio") for c in checks]), median([c.get("attack_drop") for c in checks]),
-             median([c.get("judge_attack_drop") for c in checks])]
+             median([c.get("judge_attack_drop") for c in checks]),
+             median([c.get("judge_q_bias_ratio") for c in checks])]
         )  # fmt: skip
-    header = ["", "runs", *GAITS, "median Q / MC return", "median attack drop", "median judge attack drop"]
+    header = ["", "runs", *GAITS, "median Q / MC return", "median attack drop", "median judge attack drop",
+              "median judge Q / MC return"]  # fmt: skip
     return _section(
         "Gait at nominal dynamics, calibration and attack strength per algorithm",
         "hops: episodes of 500+ steps at more than 2 per step; stands: 500+ steps, no more; falls: "

@@ -206,7 +206,9 @@ def effect_size(
 
     ``g`` is the difference of means over the pooled standard deviation, times Hedges'
     small-sample correction; the interval is ``scipy.stats.bootstrap`` resampling each
-    side's runs independently. NaN with fewer than 2 runs a side.
+    side's runs independently. NaN with fewer than 2 runs a side; the interval is NaN with
+    fewer than 3 (resamples of 2 runs often have no spread, so g is infinite) or where the
+    spread is 0.
 
     Examples:
         >>> out = effect_size([3.0, 4.0, 5.0, 6.0], [1.0, 2.0, 3.0, 4.0], num_resamples=500)
@@ -221,14 +223,17 @@ def effect_size(
     pooled = math.sqrt(((n - 1) * a.var(ddof=1) + (m - 1) * b.var(ddof=1)) / (n + m - 2))
     g = float(_hedges_g(a, b))
     if pooled == 0:
-        return {"g": g, "g_ci_low": nan, "g_ci_high": nan, "pooled_sd": 0.0}
+        return {"g": nan, "g_ci_low": nan, "g_ci_high": nan, "pooled_sd": 0.0}
+    if min(n, m) < 3:
+        return {"g": g, "g_ci_low": nan, "g_ci_high": nan, "pooled_sd": pooled}
     with warnings.catch_warnings():
-        # resamples of a tiny group can have no spread (g = ±inf): the percentiles stay finite
+        # a resample without spread on a side gives g = ±inf (a warning each): an infinite end is NaN
         warnings.filterwarnings("ignore", category=RuntimeWarning)
         interval = sps.bootstrap(
             (a, b), _hedges_g, n_resamples=num_resamples, method="percentile", rng=np.random.default_rng(seed)
         ).confidence_interval
-    return {"g": g, "g_ci_low": float(interval.low), "g_ci_high": float(interval.high), "pooled_sd": pooled}
+    low, high = (float(v) if math.isfinite(v) else nan for v in (interval.low, interval.high))
+    return {"g": g, "g_ci_low": low, "g_ci_high": high, "pooled_sd": pooled}
 
 
 def _score_matrices(scores: dict[str, Sequence[Sequence[float]]]) -> dict[str, np.ndarray]:
@@ -245,13 +250,20 @@ def _score_matrices(scores: dict[str, Sequence[Sequence[float]]]) -> dict[str, n
 
 def _rliable_intervals(matrices: dict[str, np.ndarray], func, reps: int, seed: int):
     library = _require("rliable.library")
-    with warnings.catch_warnings():
-        # rliable 1.2 hands arch its RandomState as random_state=, which arch 7 deprecates; the
-        # draws (and so the intervals' reproducibility through ``seed``) are the same
-        warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
-        return library.get_interval_estimates(
-            matrices, func, reps=reps, random_state=np.random.RandomState(seed)
-        )
+    # rliable 1.2's StratifiedBootstrap draws its resamples from numpy's *global* RNG
+    # (np.random.choice in update_indices), whatever random_state it is given: seed that RNG for
+    # the call, and put the caller's state back after it
+    saved = np.random.get_state()  # noqa: NPY002 - the global RNG rliable draws from
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        with warnings.catch_warnings():
+            # rliable hands arch its RandomState as random_state=, which arch 7 deprecates
+            warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
+            return library.get_interval_estimates(
+                matrices, func, reps=reps, random_state=np.random.RandomState(seed)
+            )
+    finally:
+        np.random.set_state(saved)  # noqa: NPY002
 
 
 def aggregate_intervals(

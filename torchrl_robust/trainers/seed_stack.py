@@ -528,8 +528,11 @@ def _train_seeds(cfg: Config, job_dir: Path, seed_dirs: list[Path]) -> list[dict
     has_checkpoint = any(CheckpointManager(d / "checkpoints").latest_path is not None for d in seed_dirs)
     if has_checkpoint and not cfg.resume:
         raise FileExistsError(f"{job_dir} holds checkpoints and resume=false: pick another hydra.run.dir.")
-    if has_checkpoint:
-        check_same_config(saved_path, current)
+    # each seed folder against its own saved config, not the job's: another seed group of the same
+    # setting may share the job folder (its config.yaml then names other seeds)
+    for seed, d in zip(cfg.seeds, seed_dirs, strict=True):
+        if CheckpointManager(d / "checkpoints").latest_path is not None:
+            check_same_config(d / "config.yaml", config_to_dict(seed_config(cfg, seed)))
     OmegaConf.save(current, saved_path)
     started, started_at = time.perf_counter(), time.time()
     trainer = SeedStackTrainer(cfg, job_dir)

@@ -13,6 +13,7 @@ REPORT="${REPORT:-$STUDY/report}"
 read -r -a EVAL_ARGS <<< "${EVAL_OVERRIDES:-}"   # extra Hydra overrides (the tests shrink the grids with it)
 export WANDB_MODE="${WANDB_MODE:-disabled}"
 stage="${1:-all}"
+case "$stage" in eval|record|report|all) ;; *) echo "unknown stage '$stage': eval, record, report or all" >&2; exit 2 ;; esac
 # the action axis: Tessler's random actions, the NR mix with a random adversary, and the worst vertex searched
 # with the run's own critic (vertex) and with its family's fixed judge critic (judge_vertex)
 ACTIONS='[none,"random_action:0.1","random_action:0.2","random_action:0.3","nr_random:0.1","nr_random:0.2","vertex:0.05","vertex:0.1","vertex:0.2","judge_vertex:0.05","judge_vertex:0.1","judge_vertex:0.2"]'
@@ -47,7 +48,7 @@ fi
 if [[ $stage == record || $stage == all ]]; then
   for group in train author; do
     base="$RECORD"; [[ $group == author ]] && base="$RECORD/author"
-    [[ -d $EVAL/$group/mass_friction ]] || continue
+    [[ -d $EVAL/$group/mass_friction && -d $EVAL/$group/action_perturbation ]] || continue
     python -m torchrl_robust.evaluation.record --out "$base" \
       --sweep "mass_friction=$EVAL/$group/mass_friction" --sweep "action_perturbation=$EVAL/$group/action_perturbation"
   done

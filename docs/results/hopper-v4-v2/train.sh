@@ -21,6 +21,7 @@ export WANDB_MODE="${WANDB_MODE:-disabled}"
 setting="${1:?setting: one of the case names below}"
 first="${2:?first seed}"
 last="${3:?last seed}"
+if (( first > last )); then echo "first seed $first is after last seed $last" >&2; exit 2; fi
 seeds="[$(seq -s, "$first" "$last")]"
 
 COMMON=(env=Hopper-v4 alpha=0.1 train.total_frames=500000 train.eval_every=50000 train.eval_episodes=5
