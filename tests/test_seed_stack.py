@@ -18,13 +18,14 @@ from pathlib import Path
 import pytest
 import torch
 from conftest import tiny_run
+from omegaconf import OmegaConf
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.data import Bounded
 from torchrl.modules import MLP
 
 from torchrl_robust import VertexAdversaryModule
-from torchrl_robust.config import NetworkConfig, compose_config, validate_config
+from torchrl_robust.config import NetworkConfig, compose_config, config_to_dict, validate_config
 from torchrl_robust.evaluation.job import find_runs
 from torchrl_robust.evaluation.record import record_sweep
 from torchrl_robust.evaluation.sweep import training_records
@@ -216,6 +217,15 @@ def test_job_writes_ordinary_run_folders_and_resumes(tmp_path):
             for f in ckpt.iterdir():
                 f.unlink()
             ckpt.rmdir()
+    # a resume with another config is refused, seed folder by seed folder
+    changed = seed_config(cfg, 0)
+    changed.seeds, changed.optim.gamma = [0, 1], 0.9
+    with pytest.raises(ValueError, match=r"seed-0 holds a checkpoint of a run with another config"):
+        train_seeds(changed, job)
+    # another seed group of the setting, sharing the job folder, rewrote its config.yaml: no matter
+    other = seed_config(cfg, 5)
+    other.seed, other.seeds = 0, [5]
+    OmegaConf.save(config_to_dict(other), job / "config.yaml")
     again = train_seeds(cfg, job)
     assert [r["resumed"]["frame"] for r in again] == [300, 300]
     assert all(r["status"] == "complete" and r["frames"] == 600 for r in again)
