@@ -4,11 +4,14 @@
 [--template <file>]`` writes ``results.md`` (generated tables, in the study's template: a
 hand-written report next to it quotes them), ``results.json``, the three sweeps'
 ``summary_*.csv`` and ``heatmaps.png``, ``mass_curves.png``, ``learning_curves.png``, all in
-``--out``; the input folders are only read.
+``--out`` (with ``q_bias_curves.png`` and ``performance_profiles.png``); the input folders are
+only read. ``--compare FIRST:SECOND`` (repeatable) declares the planned family of comparisons
+that Holm's correction covers.
 
 The steps, one module each: read (:mod:`~torchrl_robust.evaluation.study`), statistics
-(:mod:`~torchrl_robust.evaluation.analysis`, with the SciPy calls of
-:mod:`~torchrl_robust.evaluation.stats`; it says which comparison answers which question),
+(:mod:`~torchrl_robust.evaluation.analysis`, with the SciPy, statsmodels and rliable calls of
+:mod:`~torchrl_robust.evaluation.stats`, hence the ``stats`` extra; it says which comparison
+answers which question),
 render (:mod:`~torchrl_robust.evaluation.render`). This module writes the files and is the
 CLI. The inputs can be live sweep folders or a study's record in git (the same layout).
 """
