@@ -357,7 +357,9 @@ def planned_comparisons(
         >>> c["difference"], round(c["p_holm"], 3), c["significant_holm"], c["family"]
         (10.0, 0.029, True, 1)
     """
-    out = []
+    out: list[dict[str, Any]] = []
+    if not pairs:
+        return out
     for m in metrics:
         rows = []
         for first, second in pairs:

@@ -274,8 +274,13 @@ def _judge_checks(
     attacked: list[Episode] | None,
 ) -> dict[str, Any]:
     """The judge critic's calibration on this run's nominal episodes and the judged attack's drop."""
-    if judge_cfg is None:
-        return {}
+    if judge_cfg is None:  # the same keys without a judge: every run's info has one schema
+        return {
+            "judge_q_bias": None,
+            "judge_q_bias_ratio": None,
+            "judge_attack_drop": None,
+            "judge_attack_drop_ci": None,
+        }
     calibration = critic_calibration(
         judged, gamma=judge_cfg.optim.gamma, reward_scale=judge_cfg.env.reward_scale
     )

@@ -205,7 +205,7 @@ def write_summary_csv(rows: Iterable[dict[str, Any]], path: str | Path) -> Path:
         >>> import tempfile
         >>> path = write_summary_csv([{"status": "ok", "label": "DDPG"}], Path(tempfile.mkdtemp()) / "s.csv")
         >>> path.read_text().splitlines()[1]
-        'ok,,,DDPG,,,,,,,,,,,,,,,,,,,,,,'
+        'ok,,,DDPG,,,,,,,,,,,,,,,,,,,,,,,,,'
     """
     path = Path(path)
 
