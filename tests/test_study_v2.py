@@ -1,0 +1,66 @@
+"""The second edition's scripts (docs/results/hopper-v4-v2) end to end on tiny runs.
+
+In its own file so that the suite's xdist workers (``--dist loadfile``) run it beside test_report.py.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from torchrl_robust.evaluation.record import record_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
+    """hopper-v4-v2: train.sh jobs and a judge, their record, reproduce.sh eval, record, report."""
+    v2 = ROOT / "docs" / "results" / "hopper-v4-v2"
+    env = {
+        **os.environ,
+        "WANDB_MODE": "disabled",
+        "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}",
+        "OUT": str(tmp_path / "out"),
+        "RECORD": str(tmp_path / "record"),
+        "EVAL": str(tmp_path / "eval"),
+        "REPORT": str(tmp_path / "report"),
+        "TRAIN_OVERRIDES": "train.total_frames=300 train.init_random_frames=150 train.eval_every=0 "
+        "train.eval_episodes=1 train.checkpoint_every=300 optim.batch_size=16 env.max_episode_steps=30",
+        "EVAL_OVERRIDES": "grid.masses=[0.5,1.0] grid.frictions=[1.0] grid.episodes=2 grid.workers=1",
+    }
+
+    def bash(*args):
+        proc = subprocess.run(["bash", *map(str, args)], env=env, capture_output=True, text=True, timeout=900)
+        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+        return proc.stdout
+
+    for setting, first, last in (("ddpg", 0, 1), ("ear_ddpg", 0, 1), ("judge_ddpg", 100, 100)):
+        bash(v2 / "train.sh", setting, first, last)
+    record = tmp_path / "record"
+    # as train.sh says, each group recorded on its own (in-process: record_sweep is the CLI's body)
+    assert record_sweep(tmp_path / "out" / "train", record / "train", training=True) == [
+        "ddpg/seed-0", "ddpg/seed-1", "ear_ddpg/seed-0", "ear_ddpg/seed-1"]  # fmt: skip
+    record_sweep(tmp_path / "out" / "judges", record / "judges" / "train", training=True)
+    assert sorted(p.name for p in (record / "train" / "ear_ddpg").glob("seed-*")) == ["seed-0", "seed-1"]
+    for stage in ("eval", "record", "report"):
+        bash(v2 / "reproduce.sh", stage)
+    results = json.loads((tmp_path / "report" / "results.json").read_text())
+    assert len(results["run_checks"]) == 4  # the judge is no run of the study
+    judge = str(record / "judges" / "train" / "judge_ddpg" / "seed-100")
+    for checks in results["run_checks"].values():
+        assert checks["judge"] == judge and checks["judge_attack_drop"] is not None
+    pairs = {(c["first"], c["second"]) for c in results["comparisons"]}
+    assert pairs == {("EAR-DDPG", "DDPG")} and {c["family"] for c in results["comparisons"]} == {7}
+    md = (tmp_path / "report" / "results.md").read_text()
+    assert "EAR-DDPG − AR-DDPG (1:1)" in md.split("Planned, without runs")[1]  # named as not run yet
+    for heading in (
+        "Planned comparisons",
+        "Aggregates over runs",
+        "Gait at nominal dynamics",
+        "judge_attacked",
+    ):
+        assert heading in md, heading
