@@ -189,11 +189,16 @@ def detectable_difference(
     return float(d) * float(sd)
 
 
-def _hedges_g(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+def _pooled_sd(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
     n, m = x.shape[axis], y.shape[axis]
-    pooled = np.sqrt(
+    return np.sqrt(
         ((n - 1) * np.var(x, axis=axis, ddof=1) + (m - 1) * np.var(y, axis=axis, ddof=1)) / (n + m - 2)
     )
+
+
+def _hedges_g(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
+    n, m = x.shape[axis], y.shape[axis]
+    pooled = _pooled_sd(x, y, axis)
     correction = 1 - 3 / (4 * (n + m) - 9)  # Hedges' small-sample bias correction of Cohen's d
     with np.errstate(divide="ignore", invalid="ignore"):
         return correction * (np.mean(x, axis=axis) - np.mean(y, axis=axis)) / pooled
@@ -220,7 +225,7 @@ def effect_size(
     if min(len(a), len(b)) < 2:
         return {"g": nan, "g_ci_low": nan, "g_ci_high": nan, "pooled_sd": nan}
     n, m = len(a), len(b)
-    pooled = math.sqrt(((n - 1) * a.var(ddof=1) + (m - 1) * b.var(ddof=1)) / (n + m - 2))
+    pooled = float(_pooled_sd(a, b))
     g = float(_hedges_g(a, b))
     if pooled == 0:
         return {"g": nan, "g_ci_low": nan, "g_ci_high": nan, "pooled_sd": 0.0}
