@@ -64,3 +64,26 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
         "judge_attacked",
     ):
         assert heading in md, heading
+
+
+def test_training_cost_of_seed_stacked_runs_counts_each_job_once_and_shows_s():
+    """The committed record: DDPG trained as one S = 8 job, EAR-DDPG as S = 3 jobs."""
+    from torchrl_robust.evaluation.analysis import analyse_study
+    from torchrl_robust.evaluation.render import render_markdown
+    from torchrl_robust.evaluation.study import load_training, stack_size
+
+    training = load_training(ROOT / "docs/results/hopper-v4-v2/record/train")
+    by_label = {lb: [r for r in training if r["label"] == lb] for lb in ("DDPG", "EAR-DDPG")}
+    sizes = {lb: {stack_size(r) for r in runs} for lb, runs in by_label.items()}
+    assert sizes == {"DDPG": {8}, "EAR-DDPG": {3}}
+    timing = analyse_study(training, []).timing
+    for lb, runs in by_label.items():
+        # the seeds of one job share its time (later seed groups of a setting reuse its job folder)
+        jobs = {}
+        for r in runs:
+            jobs[r["seed_stack"]["job_dir"], tuple(r["seed_stack"]["seeds"])] = r["train_time_s"]
+        assert len(jobs) < len(runs)
+        assert timing[lb]["train_hours"] == pytest.approx(sum(jobs.values()) / 3600)
+    md = render_markdown(analyse_study(training, []), "$training_cost")
+    (ddpg,) = [ln for ln in md.splitlines() if ln.startswith("| DDPG |")]
+    assert ddpg.split(" | ")[2] == "8" and "seeds per job (S)" in md and "same S" in md

@@ -50,7 +50,7 @@ from torchrl_robust.evaluation.stats import (
     mean_ci,
     performance_profiles,
 )
-from torchrl_robust.evaluation.study import cell_mean
+from torchrl_robust.evaluation.study import cell_mean, stack_size
 from torchrl_robust.evaluation.summary import ordered_labels
 from torchrl_robust.evaluation.sweep import RUN_CHECKS
 
@@ -305,7 +305,8 @@ def _timing(training: Sequence[dict]) -> dict[str, dict[str, float]]:
     for lb in ordered_labels(by_label):
         runs = by_label[lb]
         # a record rebuilt from a published table may not know a run's training time
-        known = [r["train_time_s"] for r in runs if r.get("train_time_s") is not None]
+        # a seed-stacked job's time is its S seeds' together: count it once, not once per seed
+        known = [r["train_time_s"] / stack_size(r) for r in runs if r.get("train_time_s") is not None]
         out[lb] = {
             # statistics.median averages the two middle values (torch's median takes the lower one)
             "sec_per_1k_median": statistics.median(r["sec_per_1k_steps"] for r in runs),

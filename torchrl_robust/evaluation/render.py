@@ -29,6 +29,7 @@ import re
 import string
 
 from torchrl_robust.evaluation.analysis import GAITS, SCORES, StudyAnalysis, gait_of
+from torchrl_robust.evaluation.study import stack_size
 
 __all__ = ["DEFAULT_TEMPLATE", "GENERATED", "SECTIONS", "check_template", "render_markdown"]
 
@@ -106,24 +107,35 @@ def _training_cost(a: StudyAnalysis) -> str:
     if not a.training:
         return ""
     med = {lb: t["sec_per_1k_median"] for lb, t in a.timing.items()}
+    stacks = {lb: sorted({stack_size(r) for r in a.training if r["label"] == lb}) for lb in a.timing}
+    stacked = any(s != [1] for s in stacks.values())
     rows = []
     for lb, t in a.timing.items():
         per_1k = sorted(r["sec_per_1k_steps"] for r in a.training if r["label"] == lb)
         hours_md = "–" if not t["train_hours_runs"] else f"{t['train_hours']:.2f}"
         if t["train_hours_runs"] and t["train_hours_runs"] < t["runs"]:
             hours_md += f" ({t['train_hours_runs']} of {t['runs']} runs)"
-        rows.append(
-            [
-                lb,
-                str(t["runs"]),
-                f"{med[lb]:.2f} ({per_1k[0]:.2f}–{per_1k[-1]:.2f})",
-                f"{med[lb] / med[a.reference]:.2f}" if a.reference in med else "–",
-                f"{med[lb] / med['DDPG']:.2f}" if "DDPG" in med else "–",
-                hours_md,
-            ]
+        row = [lb, str(t["runs"])]
+        if stacked:
+            row.append(", ".join(map(str, stacks[lb])))
+        row += [
+            f"{med[lb]:.2f} ({per_1k[0]:.2f}–{per_1k[-1]:.2f})",
+            f"{med[lb] / med[a.reference]:.2f}" if a.reference in med else "–",
+            f"{med[lb] / med['DDPG']:.2f}" if "DDPG" in med else "–",
+            hours_md,
+        ]
+        rows.append(row)
+    header = ["", "runs", *(["seeds per job (S)"] if stacked else []), "s / 1k steps, median (range)"]
+    header += [f"/ {a.reference}", "/ DDPG", "CPU-hours in all"]
+    blocks = [_table(header, rows)]
+    if stacked:
+        # a stacked job's cost is shared by its S seeds, and S amortises unevenly (benchmarks/README.md)
+        blocks.append(
+            "A seed-stacked job trains S seeds in one process; each run's s / 1k steps is its job's divided "
+            "by S. Larger S amortises more, so a ratio compares the cost per seed only between labels "
+            "trained at the same S."
         )
-    header = ["", "runs", "s / 1k steps, median (range)", f"/ {a.reference}", "/ DDPG", "CPU-hours in all"]
-    return _section("Training cost (Table-1 style, from the study's own runs)", _table(header, rows))
+    return _section("Training cost (Table-1 style, from the study's own runs)", *blocks)
 
 
 def _runs(a: StudyAnalysis) -> str:

@@ -15,7 +15,7 @@ from typing import Any
 from torchrl_robust.evaluation.summary import algo_label
 from torchrl_robust.evaluation.sweep import evaluation_records, training_records
 
-__all__ = ["cell_mean", "label_of", "load_episodes", "load_training"]
+__all__ = ["cell_mean", "label_of", "load_episodes", "load_training", "stack_size"]
 
 
 def label_of(record: Mapping[str, Any]) -> str:
@@ -33,6 +33,19 @@ def cell_mean(row: Mapping[str, Any]) -> float:
     if row.get("returns") is None:
         return float(row["return_mean"])
     return sum(row["returns"]) / len(row["returns"])
+
+
+def stack_size(run: Mapping[str, Any]) -> int:
+    """How many seeds the run's training job stacked (``seeds=``): 1 for a single run.
+
+    A stacked job's ``train_time_s`` is the job's, shared by its seeds; its runs'
+    ``sec_per_1k_steps`` are already divided by this.
+
+    Examples:
+        >>> stack_size({"seed_stack": {"seeds": [0, 1, 2]}}), stack_size({"seed": 0})
+        (3, 1)
+    """
+    return len((run.get("seed_stack") or {}).get("seeds") or [None])
 
 
 def load_training(train_dir: str | Path) -> list[dict[str, Any]]:
