@@ -102,6 +102,49 @@ def test_a_bad_run_fails_alone_and_the_others_are_written(good, tmp_path, monkey
     assert again["runs"][0] == payload["runs"][0] and "ZeroDivisionError" in again["runs"][1]["run"]["error"]
 
 
+def test_a_job_killed_between_runs_resumes_after_its_last_finished_run(good, tmp_path, monkeypatch):
+    import torchrl_robust.evaluation.job as job
+
+    runs = tmp_path / "runs"
+    for i, name in enumerate(("a", "b", "c")):
+        _copy(good, runs / name, seed=i)
+    real, evaluated = job.evaluate_grid, []
+
+    def killed_on_the_third(run, **kw):  # KeyboardInterrupt is not caught per run, as a kill is not
+        if Path(run).name == "c":
+            raise KeyboardInterrupt
+        evaluated.append(Path(run).name)
+        return real(run, **kw)
+
+    monkeypatch.setattr(job, "evaluate_grid", killed_on_the_third)
+    with pytest.raises(KeyboardInterrupt):
+        _job(runs, tmp_path / "job")
+    assert not (tmp_path / "job" / "grid.json").exists()  # never a result that lacks a run
+    progress = json.loads((tmp_path / "job" / job.PROGRESS_FILE).read_text())
+    assert [Path(r["run"]["run_dir"]).name for r in progress["runs"]] == ["a", "b"]
+    # another grid is not answered by that progress; the same grid resumes at c
+    monkeypatch.setattr(
+        job, "evaluate_grid", lambda run, **kw: evaluated.append(Path(run).name) or real(run, **kw)
+    )
+    evaluated.clear()
+    payload = _job(runs, tmp_path / "job")
+    assert evaluated == ["c"] and [r["run"]["status"] for r in payload["runs"]] == ["ok"] * 3
+    kept = json.loads(json.dumps(payload["runs"][:2], default=float))  # as written: tuples are lists
+    assert [r["rows"] for r in kept] == [r["rows"] for r in progress["runs"]]  # a and b were not rerun
+    assert not (tmp_path / "job" / job.PROGRESS_FILE).exists()  # grid.json replaced it
+    evaluated.clear()
+    assert _job(runs, tmp_path / "job")["reused"] and evaluated == []
+    # a progress file of another grid is ignored, and a torn one is evaluated again
+    (tmp_path / "job" / job.PROGRESS_FILE).write_text(json.dumps({**progress, "grid": {"episodes": 99}}))
+    (tmp_path / "job" / "grid.json").unlink()
+    payload = _job(runs, tmp_path / "other")
+    assert evaluated == ["a", "b", "c"]
+    (tmp_path / "other" / job.PROGRESS_FILE).write_text('{"checkpoint": ')
+    (tmp_path / "other" / "grid.json").unlink()
+    evaluated.clear()
+    assert "reused" not in _job(runs, tmp_path / "other") and evaluated == ["a", "b", "c"]
+
+
 def test_an_unfinished_run_is_named_and_left_out_unless_allowed(good, tmp_path):
     runs = tmp_path / "runs"
     _copy(good, runs / "finished")

@@ -30,7 +30,11 @@ from torchrl_robust.evaluation.sweep import (
     read_grid,
 )
 
-__all__ = ["GRID_COLUMNS", "find_runs", "run_grid_job"]
+__all__ = ["GRID_COLUMNS", "PROGRESS_FILE", "find_runs", "run_grid_job"]
+
+# the runs a job has finished so far, rewritten after each: an interrupted job (a lost machine, the end of a
+# session) resumes from it; never read as the job's result, which is grid.json alone
+PROGRESS_FILE = "grid.partial.json"
 
 GRID_COLUMNS = ["status", "algo", "alpha", "seed", "env", "complete", "frames", "mass", "friction", "kind",
                 "level", "return_mean", "return_std", "ci_low", "ci_high", "episodes", *RUN_CHECKS, "run_dir",
@@ -87,18 +91,34 @@ def _checkpoint_state(run_dir: Path) -> tuple[int, bool] | None:
 
 
 def _reusable(out_dir: Path, checkpoint: str, request: dict) -> dict[str, dict]:
-    """``run_dir`` → its entry in the job's earlier ``grid.json``, where that answered the same request.
+    """``run_dir`` → its entry in the job's earlier ``grid.json`` or progress file, for the same request.
 
-    Failed entries and those written before the per-run checks are not reused.
+    Failed entries and those written before the per-run checks are not reused; where
+    both files hold a run, ``grid.json``'s entry is kept.
     """
-    payload = read_grid(out_dir)
-    if payload is None or payload.get("checkpoint") != checkpoint or payload.get("grid") != request:
-        return {}
-    return {
-        r["run"]["run_dir"]: r
-        for r in payload["runs"]
-        if r["run"].get("status") != "failed" and "attack_drop" in r["run"]
-    }
+    reusable: dict[str, dict] = {}
+    for payload in (_read_progress(out_dir), read_grid(out_dir)):
+        if payload is None or payload.get("checkpoint") != checkpoint or payload.get("grid") != request:
+            continue
+        reusable.update(
+            (r["run"]["run_dir"], r)
+            for r in payload["runs"]
+            if r["run"].get("status") != "failed" and "attack_drop" in r["run"]
+        )
+    return reusable
+
+
+def _read_progress(out_dir: Path) -> dict[str, Any] | None:
+    try:
+        return json.loads((out_dir / PROGRESS_FILE).read_text())
+    except (FileNotFoundError, json.JSONDecodeError):  # none, or a file torn by a kill: evaluate again
+        return None
+
+
+def _write_atomic(path: Path, payload: dict[str, Any]) -> None:
+    tmp = path.with_name(f"{path.name}.tmp")
+    tmp.write_text(json.dumps(payload, indent=1, default=float))
+    os.replace(tmp, path)
 
 
 def _failed(run_dir: Path, err: Exception, seconds: float) -> dict[str, Any]:
@@ -139,6 +159,8 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     completeness) is not evaluated again, and a job with nothing new is not rewritten
     (``reused`` in the returned payload): rerunning an interrupted evaluation sweep into
     the same ``hydra.sweep.dir`` only does what did not finish, failed runs included.
+    Within a job, each evaluated run is saved at once to :data:`PROGRESS_FILE`, so a job
+    killed on its sixth run resumes at its sixth; ``grid.json``, written last, replaces it.
     """
     validate_config(cfg)  # a bad grid fails once, here, not once per run
     out_dir = Path(out_dir)
@@ -173,6 +195,8 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
         except Exception as err:  # one bad run must not discard the others' results
             entry = _failed(run_dir, err, time.perf_counter() - started)
         runs.append(entry)
+        progress = {"checkpoint": str(cfg.checkpoint), "grid": request, "runs": runs}
+        _write_atomic(out_dir / PROGRESS_FILE, progress)
     before = [(r["run"].get("status"), r["run"].get("duplicate_of")) for r in runs]
     for run in runs:  # statuses from scratch: allow_incomplete, or the set of runs, may have changed
         run["run"].pop("duplicate_of", None)
@@ -186,9 +210,9 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     }
     after = [(r["run"]["status"], r["run"].get("duplicate_of")) for r in runs]
     if reused == len(runs) and before == after and (out_dir / GRID_FILE).exists():
+        (out_dir / PROGRESS_FILE).unlink(missing_ok=True)
         return {**payload, "reused": True}
-    tmp = out_dir / f"{GRID_FILE}.tmp"
-    tmp.write_text(json.dumps(payload, indent=1, default=float))
     _write_csv(out_dir / "grid.csv", runs)
-    os.replace(tmp, out_dir / GRID_FILE)  # last: its presence marks the job as done
+    _write_atomic(out_dir / GRID_FILE, payload)  # last: its presence marks the job as done
+    (out_dir / PROGRESS_FILE).unlink(missing_ok=True)  # after: a kill in between loses nothing
     return payload
