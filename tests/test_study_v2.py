@@ -5,6 +5,7 @@ In its own file so that the suite's xdist workers (``--dist loadfile``) run it b
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -48,6 +49,10 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
     assert sorted(p.name for p in (record / "train" / "ear_ddpg").glob("seed-*")) == ["seed-0", "seed-1"]
     for stage in ("eval", "record", "report"):
         bash(v2 / "reproduce.sh", stage)
+    # a later session, whose $EVAL is gone: every job starts from its recorded grid.json, nothing is redone
+    shutil.rmtree(tmp_path / "eval")
+    again = bash(v2 / "reproduce.sh", "eval")
+    assert again.count("already evaluated (resume)") == 2 * 2 and "evaluated in" not in again
     results = json.loads((tmp_path / "report" / "results.json").read_text())
     assert len(results["run_checks"]) == 4  # the judge is no run of the study
     judge = str(record / "judges" / "train" / "judge_ddpg" / "seed-100")
@@ -87,3 +92,47 @@ def test_training_cost_of_seed_stacked_runs_counts_each_job_once_and_shows_s():
     md = render_markdown(analyse_study(training, []), "$training_cost")
     (ddpg,) = [ln for ln in md.splitlines() if ln.startswith("| DDPG |")]
     assert ddpg.split(" | ")[2] == "8" and "seeds per job (S)" in md and "same S" in md
+
+
+def _choose_judges():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "choose_judges", ROOT / "docs/results/hopper-v4-v2/choose_judges.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+UNFINISHED = "unfinished"  # a judge run without a result.json
+
+
+@pytest.mark.parametrize(
+    ("ddpg_ratio", "td3_ratio", "expected"),
+    [
+        (9.0, 2.5, ("td3", "td3")),  # DESIGN's example: m = 2.2 against 0.92
+        (3.0, 2.5, ("ddpg", "td3")),  # neither is twice as well calibrated: each keeps its own
+        (1.2, 9.0, ("ddpg", "ddpg")),  # the other way round
+        (0.1, 1.5, ("td3", "td3")),  # underestimation counts as much as overestimation
+        (None, 2.5, ("td3", "td3")),  # an unknown ratio is the worst calibration
+        (9.0, UNFINISHED, ("ddpg", None)),  # no family borrows a judge because its own is not trained yet
+    ],
+)
+def test_judge_choice_follows_the_rule_fixed_in_design(tmp_path, ddpg_ratio, td3_ratio, expected):
+    choose_judges = _choose_judges()
+    for family, ratio in (("ddpg", ddpg_ratio), ("td3", td3_ratio)):
+        run = tmp_path / choose_judges.JUDGES[family]
+        run.mkdir(parents=True)
+        if ratio != UNFINISHED:
+            (run / "result.json").write_text(json.dumps({"final_q_bias_ratio": ratio}))
+    chosen = choose_judges.choose(tmp_path)
+    want = {
+        fam: judge and tmp_path / choose_judges.JUDGES[judge] for fam, judge in zip(("ddpg", "td3"), expected)
+    }
+    assert chosen == want
+    printed = subprocess.run(
+        [sys.executable, ROOT / "docs/results/hopper-v4-v2/choose_judges.py", tmp_path],
+        capture_output=True, text=True, check=True,
+    ).stdout.split()  # fmt: skip
+    assert printed == [str(want[f]) if want[f] else "-" for f in ("ddpg", "td3")]

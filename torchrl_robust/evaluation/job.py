@@ -157,7 +157,8 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     With ``cfg.resume`` (the default), a run whose entry in the job folder's earlier
     ``grid.json`` answers the same grid on the same checkpoint (same frames, same
     completeness) is not evaluated again, and a job with nothing new is not rewritten
-    (``reused`` in the returned payload): rerunning an interrupted evaluation sweep into
+    (``reused`` in the returned payload; ``reused_runs`` counts the runs taken from earlier
+    files either way): rerunning an interrupted evaluation sweep into
     the same ``hydra.sweep.dir`` only does what did not finish, failed runs included.
     Within a job, each evaluated run is saved at once to :data:`PROGRESS_FILE`, so a job
     killed on its sixth run resumes at its sixth; ``grid.json``, written last, replaces it.
@@ -211,8 +212,8 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     after = [(r["run"]["status"], r["run"].get("duplicate_of")) for r in runs]
     if reused == len(runs) and before == after and (out_dir / GRID_FILE).exists():
         (out_dir / PROGRESS_FILE).unlink(missing_ok=True)
-        return {**payload, "reused": True}
+        return {**payload, "reused": True, "reused_runs": reused}
     _write_csv(out_dir / "grid.csv", runs)
     _write_atomic(out_dir / GRID_FILE, payload)  # last: its presence marks the job as done
     (out_dir / PROGRESS_FILE).unlink(missing_ok=True)  # after: a kill in between loses nothing
-    return payload
+    return {**payload, "reused_runs": reused}

@@ -3,7 +3,9 @@
 #   bash docs/results/hopper-v4-v2/reproduce.sh [eval|record|report|all]
 # Training is train.sh (one seed-stacked job per setting and seed group, recorded as it ends: DESIGN.md).
 # Everything here reads the record in git, so it runs on a fresh clone. Every evaluation job resumes: rerun
-# the same command after an interruption (a job whose grid.json answers the same grid is skipped).
+# the same command after an interruption (a job whose grid.json answers the same grid is skipped, and one
+# cut midway resumes at its first unfinished run). The evaluation can be spread over sessions: a job starts
+# from its recorded grid.json when $EVAL has none, so only the runs added since it was recorded are run.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 STUDY=docs/results/hopper-v4-v2
@@ -18,23 +20,36 @@ case "$stage" in eval|record|report|all) ;; *) echo "unknown stage '$stage': eva
 # with the run's own critic (vertex) and with its family's fixed judge critic (judge_vertex)
 ACTIONS='[none,"random_action:0.1","random_action:0.2","random_action:0.3","nr_random:0.1","nr_random:0.2","vertex:0.05","vertex:0.1","vertex:0.2","judge_vertex:0.05","judge_vertex:0.1","judge_vertex:0.2"]'
 
-judge_of() {  # a setting's judge: the independently trained seed-100 run of its family's base algorithm
+judge_of() {  # after choose_judges (below)
   case "$1" in
-    td3|ar_td3_1|ear_td3) echo "$RECORD/judges/train/judge_td3/seed-100" ;;
-    *) echo "$RECORD/judges/train/judge_ddpg/seed-100" ;;
+    td3|ar_td3_1|ear_td3) echo "$TD3_JUDGE" ;;
+    *) echo "$DDPG_JUDGE" ;;
   esac
 }
 
+resume_from_record() {  # <recorded job dir> <job dir>: its recorded runs are not evaluated again
+  if [[ -f $1/grid.json && ! -f $2/grid.json ]]; then mkdir -p "$2" && cp "$1/grid.json" "$2/grid.json"; fi
+}
+
 if [[ $stage == eval || $stage == all ]]; then
+  # each family's judge, by the rule DESIGN.md fixed before any evaluation (choose_judges.py): its own
+  # seed-100 run, or the other family's where that one is more than twice as well calibrated
+  judges=$(python "$STUDY/choose_judges.py" "$RECORD/judges/train")
+  read -r DDPG_JUDGE TD3_JUDGE <<< "$judges"
+  echo "[hopper-v4-v2] judges: DDPG family $DDPG_JUDGE, TD3 family $TD3_JUDGE"
   for group in train author/train; do
     for dir in "$RECORD/$group"/*/; do
       [[ -d $dir ]] || continue
       setting=$(basename "$dir")
       judge=$(judge_of "$setting")
-      if [[ ! -d $judge ]]; then
-        echo "no judge for $setting yet ($judge): train it with train.sh judge_<family> 100 100" >&2; exit 1
+      if [[ $judge == - ]]; then
+        echo "no judge for $setting yet: train and record its family's (train.sh judge_<family> 100 100)" >&2
+        exit 1
       fi
       out="$EVAL/${group%/train}"
+      recorded="$RECORD/${group%train}"   # $RECORD/ or $RECORD/author/
+      resume_from_record "${recorded}mass_friction/$setting" "$out/mass_friction/$setting"
+      resume_from_record "${recorded}action_perturbation/$setting" "$out/action_perturbation/$setting"
       # one grid job per setting: all its recorded seeds, every final checkpoint (no selection)
       python run.py -m +sweep=mass_friction hydra/launcher=local grid.workers=2 "checkpoint=$dir" \
         "hydra.sweep.dir=$out/mass_friction" "hydra.sweep.subdir=$setting" "${EVAL_ARGS[@]}"
