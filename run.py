@@ -25,11 +25,12 @@ def main(cfg: DictConfig) -> dict:
     run_dir = HydraConfig.get().runtime.output_dir
     if cfg.checkpoint:
         payload = run_grid_job(to_config(cfg), run_dir)
-        runs, reused = len(payload["runs"]), payload["reused_runs"]
-        seconds = sum(r["wall_time_s"] for r in payload["runs"])  # the reused runs' too: when first evaluated
-        done = "already evaluated (resume)" if payload.get("reused") else f"evaluated in {seconds:.1f} s"
-        if reused and not payload.get("reused"):
-            done += f" ({reused} of them taken from earlier results)"
+        runs, reused, seconds = len(payload["runs"]), payload["reused_runs"], payload["evaluated_s"]
+        done = f"evaluated in {seconds:.1f} s"
+        if payload.get("reused"):
+            done = "already evaluated (resume)"
+        elif reused:
+            done = f"evaluated: {runs - reused} in {seconds:.1f} s, {reused} from earlier results"
         print(f"[torchrl_robust] {runs} run(s) {done} -> {run_dir}/grid.json")
         return payload
     if cfg.seeds:

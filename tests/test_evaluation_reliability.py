@@ -134,15 +134,40 @@ def test_a_job_killed_between_runs_resumes_after_its_last_finished_run(good, tmp
     assert not (tmp_path / "job" / job.PROGRESS_FILE).exists()  # grid.json replaced it
     evaluated.clear()
     assert _job(runs, tmp_path / "job")["reused"] and evaluated == []
-    # a progress file of another grid is ignored, and a torn one is evaluated again
-    (tmp_path / "job" / job.PROGRESS_FILE).write_text(json.dumps({**progress, "grid": {"episodes": 99}}))
-    (tmp_path / "job" / "grid.json").unlink()
-    payload = _job(runs, tmp_path / "other")
-    assert evaluated == ["a", "b", "c"]
-    (tmp_path / "other" / job.PROGRESS_FILE).write_text('{"checkpoint": ')
-    (tmp_path / "other" / "grid.json").unlink()
+    assert _job(f"{runs}/", tmp_path / "job")["reused"]  # checkpoint=x/ is checkpoint=x
+    # killed after a new run's entry was saved but before grid.json was rewritten: the rerun
+    # evaluates nothing and still writes the whole job
+    _copy(good, runs / "d", seed=3)
+    real_write_csv = job._write_csv
+
+    def killed_before_writing(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(job, "_write_csv", killed_before_writing)
     evaluated.clear()
-    assert "reused" not in _job(runs, tmp_path / "other") and evaluated == ["a", "b", "c"]
+    with pytest.raises(KeyboardInterrupt):
+        _job(runs, tmp_path / "job")
+    assert evaluated == ["d"]
+    monkeypatch.setattr(job, "_write_csv", real_write_csv)
+    evaluated.clear()
+    payload = _job(runs, tmp_path / "job")
+    assert evaluated == [] and "reused" not in payload and payload["reused_runs"] == 4
+    assert len(json.loads((tmp_path / "job" / "grid.json").read_text())["runs"]) == 4
+    # resume=false drops the progress file at once: a redo cut before its first run keeps nothing old
+    (tmp_path / "job" / job.PROGRESS_FILE).write_text(json.dumps(progress))
+    monkeypatch.setattr(job, "evaluate_grid", lambda run, **kw: (_ for _ in ()).throw(KeyboardInterrupt))
+    with pytest.raises(KeyboardInterrupt):
+        _job(runs, tmp_path / "job", "resume=false")
+    assert not (tmp_path / "job" / job.PROGRESS_FILE).exists()
+    # a progress file of another grid, or one torn by a kill, answers nothing
+    monkeypatch.setattr(
+        job, "evaluate_grid", lambda run, **kw: evaluated.append(Path(run).name) or real(run, **kw)
+    )
+    for text in (json.dumps({**progress, "grid": {"episodes": 99}}), '{"checkpoint": '):
+        (tmp_path / "job" / "grid.json").unlink()
+        (tmp_path / "job" / job.PROGRESS_FILE).write_text(text)
+        evaluated.clear()
+        assert "reused" not in _job(runs, tmp_path / "job") and evaluated == ["a", "b", "c", "d"]
 
 
 def test_an_unfinished_run_is_named_and_left_out_unless_allowed(good, tmp_path):

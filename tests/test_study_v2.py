@@ -39,7 +39,12 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
         assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
         return proc.stdout
 
-    for setting, first, last in (("ddpg", 0, 1), ("ear_ddpg", 0, 1), ("judge_ddpg", 100, 100)):
+    for setting, first, last in (
+        ("ddpg", 0, 1),
+        ("ear_ddpg", 0, 1),
+        ("judge_ddpg", 100, 100),
+        ("judge_td3", 100, 100),
+    ):
         bash(v2 / "train.sh", setting, first, last)
     record = tmp_path / "record"
     # as train.sh says, each group recorded on its own (in-process: record_sweep is the CLI's body)
@@ -53,9 +58,16 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
     shutil.rmtree(tmp_path / "eval")
     again = bash(v2 / "reproduce.sh", "eval")
     assert again.count("already evaluated (resume)") == 2 * 2 and "evaluated in" not in again
+    bash(v2 / "reproduce.sh", "record")  # and recording that again keeps every recorded file
+    assert sorted(p.name for p in (record / "mass_friction" / "ear_ddpg").iterdir()) == [
+        ".hydra",
+        "grid.csv",
+        "grid.json",
+    ]
     results = json.loads((tmp_path / "report" / "results.json").read_text())
     assert len(results["run_checks"]) == 4  # the judge is no run of the study
-    judge = str(record / "judges" / "train" / "judge_ddpg" / "seed-100")
+    judge = str(_choose_judges().choose(record / "judges" / "train")["ddpg"])  # as the rule chose it
+    assert judge.endswith(("judge_ddpg/seed-100", "judge_td3/seed-100"))
     for checks in results["run_checks"].values():
         assert checks["judge"] == judge and checks["judge_attack_drop"] is not None
     pairs = {(c["first"], c["second"]) for c in results["comparisons"]}
@@ -116,7 +128,8 @@ UNFINISHED = "unfinished"  # a judge run without a result.json
         (1.2, 9.0, ("ddpg", "ddpg")),  # the other way round
         (0.1, 1.5, ("td3", "td3")),  # underestimation counts as much as overestimation
         (None, 2.5, ("td3", "td3")),  # an unknown ratio is the worst calibration
-        (9.0, UNFINISHED, ("ddpg", None)),  # no family borrows a judge because its own is not trained yet
+        (9.0, UNFINISHED, (None, None)),  # the rule compares the two: no judge before both are known
+        (UNFINISHED, 2.5, (None, None)),
     ],
 )
 def test_judge_choice_follows_the_rule_fixed_in_design(tmp_path, ddpg_ratio, td3_ratio, expected):
@@ -134,5 +147,6 @@ def test_judge_choice_follows_the_rule_fixed_in_design(tmp_path, ddpg_ratio, td3
     printed = subprocess.run(
         [sys.executable, ROOT / "docs/results/hopper-v4-v2/choose_judges.py", tmp_path],
         capture_output=True, text=True, check=True,
-    ).stdout.split()  # fmt: skip
-    assert printed == [str(want[f]) if want[f] else "-" for f in ("ddpg", "td3")]
+    )  # fmt: skip
+    assert printed.stdout.split() == [str(want[f]) if want[f] else "-" for f in ("ddpg", "td3")]
+    assert printed.stderr.count("judge ") == 2 and ("not finished" in printed.stderr) == (None in expected)

@@ -305,7 +305,8 @@ def _timing(training: Sequence[dict]) -> dict[str, dict[str, float]]:
     for lb in ordered_labels(by_label):
         runs = by_label[lb]
         # a record rebuilt from a published table may not know a run's training time
-        # a seed-stacked job's time is its S seeds' together: count it once, not once per seed
+        # a seed-stacked job's time is its S seeds' together: count it once, not once per seed (a stack
+        # finishes its seeds together, so a job's seeds are recorded together)
         known = [r["train_time_s"] / stack_size(r) for r in runs if r.get("train_time_s") is not None]
         out[lb] = {
             # statistics.median averages the two middle values (torch's median takes the lower one)

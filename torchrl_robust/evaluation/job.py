@@ -90,18 +90,20 @@ def _checkpoint_state(run_dir: Path) -> tuple[int, bool] | None:
     return None if loaded is None else (int(loaded[0]["run_state"]["frames"]), run_complete(run_dir))
 
 
-def _reusable(out_dir: Path, checkpoint: str, request: dict) -> dict[str, dict]:
-    """``run_dir`` → its entry in the job's earlier ``grid.json`` or progress file, for the same request.
+def _reusable(out_dir: Path, checkpoint: str, request: dict) -> dict[str, tuple[dict, bool]]:
+    """``run_dir`` → (its entry in the job's earlier files, whether from ``grid.json``), for the same request.
 
-    Failed entries and those written before the per-run checks are not reused; where
-    both files hold a run, ``grid.json``'s entry is kept.
+    Failed entries and those written before the per-run checks are not reused. The progress
+    file is read after ``grid.json``, so where both hold a run its newer entry is kept.
     """
-    reusable: dict[str, dict] = {}
-    for payload in (_read_progress(out_dir), read_grid(out_dir)):
-        if payload is None or payload.get("checkpoint") != checkpoint or payload.get("grid") != request:
+    reusable: dict[str, tuple[dict, bool]] = {}
+    for payload, final in ((read_grid(out_dir), True), (_read_progress(out_dir), False)):
+        if payload is None or payload.get("grid") != request:
+            continue
+        if os.path.normpath(str(payload.get("checkpoint"))) != os.path.normpath(checkpoint):  # x/ is x
             continue
         reusable.update(
-            (r["run"]["run_dir"], r)
+            (r["run"]["run_dir"], (r, final))
             for r in payload["runs"]
             if r["run"].get("status") != "failed" and "attack_drop" in r["run"]
         )
@@ -158,7 +160,7 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     ``grid.json`` answers the same grid on the same checkpoint (same frames, same
     completeness) is not evaluated again, and a job with nothing new is not rewritten
     (``reused`` in the returned payload; ``reused_runs`` counts the runs taken from earlier
-    files either way): rerunning an interrupted evaluation sweep into
+    files and ``evaluated_s`` times the others): rerunning an interrupted evaluation sweep into
     the same ``hydra.sweep.dir`` only does what did not finish, failed runs included.
     Within a job, each evaluated run is saved at once to :data:`PROGRESS_FILE`, so a job
     killed on its sixth run resumes at its sixth; ``grid.json``, written last, replaces it.
@@ -169,17 +171,21 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     g = cfg.grid
     request = _grid_request(cfg)
     run_dirs = find_runs(cfg.checkpoint)
+    if not cfg.resume:  # redo everything: an interrupted redo must not resume from the old results either
+        (out_dir / PROGRESS_FILE).unlink(missing_ok=True)
     earlier = _reusable(out_dir, str(cfg.checkpoint), request) if cfg.resume else {}
-    runs, reused = [], 0
+    runs, reused, unchanged, evaluated_s = [], 0, True, 0.0
     for run_dir in run_dirs:
-        entry = earlier.get(str(run_dir))
+        entry, final = earlier.get(str(run_dir), (None, False))
         if entry is not None and _checkpoint_state(run_dir) == (
             entry["run"]["frames"],
             entry["run"]["complete"],
         ):
             runs.append(entry)
             reused += 1
+            unchanged &= final  # a run from the progress file is not in grid.json yet
             continue
+        unchanged = False
         started = time.perf_counter()
         try:
             entry = evaluate_grid(
@@ -195,6 +201,7 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
             )
         except Exception as err:  # one bad run must not discard the others' results
             entry = _failed(run_dir, err, time.perf_counter() - started)
+        evaluated_s += time.perf_counter() - started
         runs.append(entry)
         progress = {"checkpoint": str(cfg.checkpoint), "grid": request, "runs": runs}
         _write_atomic(out_dir / PROGRESS_FILE, progress)
@@ -210,10 +217,12 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
         "runs": runs,
     }
     after = [(r["run"]["status"], r["run"].get("duplicate_of")) for r in runs]
-    if reused == len(runs) and before == after and (out_dir / GRID_FILE).exists():
+    counts = {"reused_runs": reused, "evaluated_s": evaluated_s}
+    written = (out_dir / GRID_FILE).exists() and (out_dir / "grid.csv").exists()
+    if unchanged and before == after and written:  # grid.json already says all of it: leave it be
         (out_dir / PROGRESS_FILE).unlink(missing_ok=True)
-        return {**payload, "reused": True, "reused_runs": reused}
+        return {**payload, "reused": True, **counts}
     _write_csv(out_dir / "grid.csv", runs)
     _write_atomic(out_dir / GRID_FILE, payload)  # last: its presence marks the job as done
     (out_dir / PROGRESS_FILE).unlink(missing_ok=True)  # after: a kill in between loses nothing
-    return {**payload, "reused_runs": reused}
+    return {**payload, **counts}

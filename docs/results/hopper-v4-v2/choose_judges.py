@@ -1,7 +1,8 @@
 """Which judge critic attacks each family (DESIGN.md, "Judge choice, fixed before any evaluation").
 
     python docs/results/hopper-v4-v2/choose_judges.py <record>/judges/train
-    -> "<DDPG family's judge> <TD3 family's judge>" ("-" where a family has none yet)
+    -> "<DDPG family's judge> <TD3 family's judge>" ("- -" until both judges have finished);
+       each judge's ratio and m on stderr
 
 A judge's miscalibration is ``m = |ln r|``, ``r`` its final Q / MC-return ratio on its own nominal
 episodes (``final_q_bias_ratio`` in its ``result.json``). Each family keeps its own judge (the seed-100
@@ -26,21 +27,19 @@ def miscalibration(run: Path) -> float:
 
 
 def choose(judges_dir: Path) -> dict[str, Path | None]:
-    """Each family's judge under ``judges_dir``; ``None`` until the family's own judge has finished.
+    """Each family's judge under ``judges_dir``; ``None`` for both until both judges have finished.
 
-    The rule compares the two, so a family never borrows the other's judge because its own
-    is not trained yet.
+    The rule compares the two judges, so no family is given a judge before the other judge
+    is known: an evaluation started earlier could use a judge the rule then overturns.
     """
     runs = {family: judges_dir / sub for family, sub in JUDGES.items()}
-    found = {family: run for family, run in runs.items() if (run / "result.json").exists()}
-    m = {family: miscalibration(run) for family, run in found.items()}
+    if not all((run / "result.json").exists() for run in runs.values()):
+        return dict.fromkeys(JUDGES)
+    m = {family: miscalibration(run) for family, run in runs.items()}
     chosen: dict[str, Path | None] = {}
     for family, other in (("ddpg", "td3"), ("td3", "ddpg")):
-        own = found.get(family)
-        if own is not None and other in found and m[other] < m[family] / 2:
-            chosen[family] = found[other]  # the other family's judge is more than twice as well calibrated
-        else:
-            chosen[family] = own
+        # the other family's judge only where it is more than twice as well calibrated
+        chosen[family] = runs[other] if m[other] < m[family] / 2 else runs[family]
     return chosen
 
 
@@ -49,7 +48,15 @@ def main(argv: list[str]) -> int:
     if len(argv) != 1:
         print(__doc__, file=sys.stderr)
         return 2
-    chosen = choose(Path(argv[0]))
+    judges_dir = Path(argv[0])
+    for family, sub in JUDGES.items():  # the numbers the choice rests on, for the job log
+        run = judges_dir / sub
+        if (run / "result.json").exists():
+            ratio = json.loads((run / "result.json").read_text()).get("final_q_bias_ratio")
+            print(f"judge {family}: Q / MC {ratio}, m = {miscalibration(run):.3f}", file=sys.stderr)
+        else:
+            print(f"judge {family}: not finished ({run} has no result.json)", file=sys.stderr)
+    chosen = choose(judges_dir)
     print(" ".join(str(chosen[f]) if chosen[f] is not None else "-" for f in ("ddpg", "td3")))
     return 0
 

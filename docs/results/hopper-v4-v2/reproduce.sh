@@ -28,7 +28,7 @@ judge_of() {  # after choose_judges (below)
 }
 
 resume_from_record() {  # <recorded job dir> <job dir>: its recorded runs are not evaluated again
-  if [[ -f $1/grid.json && ! -f $2/grid.json ]]; then mkdir -p "$2" && cp "$1/grid.json" "$2/grid.json"; fi
+  if [[ -f $1/grid.json && ! -f $2/grid.json ]]; then mkdir -p "$2" && cp "$1/grid.json" "$1/grid.csv" "$2/"; fi
 }
 
 if [[ $stage == eval || $stage == all ]]; then
@@ -36,16 +36,16 @@ if [[ $stage == eval || $stage == all ]]; then
   # seed-100 run, or the other family's where that one is more than twice as well calibrated
   judges=$(python "$STUDY/choose_judges.py" "$RECORD/judges/train")
   read -r DDPG_JUDGE TD3_JUDGE <<< "$judges"
+  if [[ $DDPG_JUDGE == - ]]; then  # checked before any evaluation: the rule needs both judges
+    echo "the judges are not both recorded yet: train.sh judge_ddpg 100 100 and judge_td3 100 100, then record" >&2
+    exit 1
+  fi
   echo "[hopper-v4-v2] judges: DDPG family $DDPG_JUDGE, TD3 family $TD3_JUDGE"
   for group in train author/train; do
     for dir in "$RECORD/$group"/*/; do
       [[ -d $dir ]] || continue
       setting=$(basename "$dir")
       judge=$(judge_of "$setting")
-      if [[ $judge == - ]]; then
-        echo "no judge for $setting yet: train and record its family's (train.sh judge_<family> 100 100)" >&2
-        exit 1
-      fi
       out="$EVAL/${group%/train}"
       recorded="$RECORD/${group%train}"   # $RECORD/ or $RECORD/author/
       resume_from_record "${recorded}mass_friction/$setting" "$out/mass_friction/$setting"
