@@ -176,7 +176,7 @@ def test_grid_job_redoes_only_what_is_not_finished(trained, tmp_path):
     assert "reused" not in job("grid.episodes=2")
 
 
-def _run_sweep(sweep_dir, launcher, *overrides):
+def _run_sweep(sweep_dir, launcher, *overrides, workers=1, timeout=600):
     cmd = [
         sys.executable,
         str(ROOT / "run.py"),
@@ -185,12 +185,12 @@ def _run_sweep(sweep_dir, launcher, *overrides):
         f"hydra/launcher={launcher}",
         "grid.masses=[0.5,1.0]",
         "grid.episodes=2",
-        "grid.workers=1",
+        f"grid.workers={workers}",
         f"hydra.sweep.dir={sweep_dir}",
         *overrides,
     ]
     env = {**os.environ, "WANDB_MODE": "disabled"}
-    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
 
 
 def _summary(sweep_dir):
@@ -210,6 +210,20 @@ def test_sweep_over_checkpoints_aggregates(trained, tmp_path, launcher):
     payload = json.loads((sweep / "summary.json").read_text())
     assert payload["jobs"] == 2 and payload["failed_jobs"] == []
     assert (sweep / "mass_curves.png").exists()
+
+
+def test_grid_workers_inside_the_joblib_launcher_match_one_worker(trained, tmp_path):
+    # a loky worker's process-wide start method is "loky", which the grid pool's spawned children
+    # inherit and cannot resolve: they died at start and the pool respawned them forever (a hang,
+    # hence the timeout)
+    run = f"checkpoint={trained / 'ear_ddpg'}"
+    one = _run_sweep(tmp_path / "one", "local", run)
+    two = _run_sweep(tmp_path / "two", "local", run, workers=2, timeout=300)
+    assert two.returncode == 0, two.stderr[-3000:]
+    assert "cannot find context" not in two.stderr
+    assert one.returncode == 0, one.stderr[-3000:]
+    returns = [[r["return_mean"] for r in _summary(tmp_path / name)] for name in ("one", "two")]
+    assert len(returns[0]) == 2 and returns[0] == returns[1]
 
 
 def test_failing_job_is_reported_and_the_rest_survive(trained, tmp_path):

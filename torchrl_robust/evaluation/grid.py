@@ -40,6 +40,7 @@ them to its rows.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import itertools
 import json
@@ -126,6 +127,27 @@ class _RandomAdversary(TensorDictModuleBase):
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         td.set(self.key, self.spec.rand(td.get("action").shape[:-1]))
         return td
+
+
+@contextlib.contextmanager
+def _stdlib_start_method():
+    """Make the process-wide start method one a freshly spawned child can resolve, for the block.
+
+    A spawned child sets its start method to its parent's *process-wide* one before it imports
+    anything, whatever context started it. Inside a loky worker (Hydra's joblib launcher,
+    ``hydra/launcher=local``) that method is ``"loky"``, which the child cannot resolve: every pool
+    worker then dies at start and the pool respawns it forever, a silent hang. The grid's own pool is
+    a stdlib ``spawn`` pool, so its children are told ``"spawn"`` while it runs.
+    """
+    current = mp.get_start_method(allow_none=True)
+    if current is None or current in ("fork", "spawn", "forkserver"):
+        yield
+        return
+    mp.set_start_method("spawn", force=True)
+    try:
+        yield
+    finally:
+        mp.set_start_method(current, force=True)
 
 
 def _policy(agent, cell: Cell, judge=None) -> tuple[TensorDictModuleBase, float]:
@@ -419,7 +441,7 @@ def evaluate_grid(
     if workers == 1:
         parts = [_run_cells(*args[0])]
     else:
-        with mp.get_context("spawn").Pool(workers) as pool:
+        with _stdlib_start_method(), mp.get_context("spawn").Pool(workers) as pool:
             parts = pool.starmap(_run_cells, args)
     done = [row for part in parts for row in part["rows"]]
     kept = {
