@@ -20,9 +20,14 @@ from pathlib import Path
 JUDGES = {"ddpg": "judge_ddpg/seed-100", "td3": "judge_td3/seed-100"}
 
 
+def q_mc_ratio(run: Path) -> float | None:
+    """A finished judge run's final Q / MC-return ratio (``None`` where its result has none)."""
+    return json.loads((run / "result.json").read_text()).get("final_q_bias_ratio")
+
+
 def miscalibration(run: Path) -> float:
     """``|ln r|`` of a finished judge run; ``inf`` where its ratio is unknown or not positive."""
-    ratio = json.loads((run / "result.json").read_text()).get("final_q_bias_ratio")
+    ratio = q_mc_ratio(run)
     return abs(math.log(ratio)) if ratio is not None and ratio > 0 else math.inf
 
 
@@ -52,8 +57,7 @@ def main(argv: list[str]) -> int:
     for family, sub in JUDGES.items():  # the numbers the choice rests on, for the job log
         run = judges_dir / sub
         if (run / "result.json").exists():
-            ratio = json.loads((run / "result.json").read_text()).get("final_q_bias_ratio")
-            print(f"judge {family}: Q / MC {ratio}, m = {miscalibration(run):.3f}", file=sys.stderr)
+            print(f"judge {family}: Q / MC {q_mc_ratio(run)}, m = {miscalibration(run):.3f}", file=sys.stderr)
         else:
             print(f"judge {family}: not finished ({run} has no result.json)", file=sys.stderr)
     chosen = choose(judges_dir)
