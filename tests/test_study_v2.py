@@ -150,3 +150,32 @@ def test_judge_choice_follows_the_rule_fixed_in_design(tmp_path, ddpg_ratio, td3
     )  # fmt: skip
     assert printed.stdout.split() == [str(want[f]) if want[f] else "-" for f in ("ddpg", "td3")]
     assert printed.stderr.count("judge ") == 2 and ("not finished" in printed.stderr) == (None in expected)
+
+
+def test_runs_table_of_the_record_shows_each_runs_gait_and_judge_checks():
+    """The per-run table carries gait, the judge's calibration and its drop, as each grid.json has them."""
+    from torchrl_robust.evaluation.analysis import analyse_study
+    from torchrl_robust.evaluation.render import render_markdown
+    from torchrl_robust.evaluation.study import load_episodes, load_training
+
+    record = ROOT / "docs/results/hopper-v4-v2/record"
+    training = load_training(record / "train")
+    actions = load_episodes(record / "action_perturbation")
+    md = render_markdown(analyse_study(training, [], actions), "$runs")
+    lines = [ln.strip("|").split(" | ") for ln in md.splitlines() if ln.startswith("| ")]
+    header, rows = [c.strip() for c in lines[0]], {(r[0].strip(), int(r[1])): r for r in lines[1:]}
+    col = {name: header.index(name) for name in ("gait", "judge Q / MC return", "judge attack drop")}
+    recorded = {}
+    for path in (record / "action_perturbation").glob("*/grid.json"):
+        for entry in json.loads(path.read_text())["runs"]:
+            run = entry["run"]
+            recorded[run["run_dir"].rstrip("/").split("/")[-2:][0], run["seed"]] = run
+    assert len(rows) == len(training) >= 11
+    label_dir = {"DDPG": "ddpg", "EAR-DDPG": "ear_ddpg"}
+    for (label, seed), row in rows.items():
+        run = recorded[label_dir[label], seed]
+        assert row[col["judge Q / MC return"]].strip() == f"{run['judge_q_bias_ratio']:.2f}"
+        assert row[col["judge attack drop"]].strip() == f"{run['judge_attack_drop']:+.0f}"
+        assert row[col["gait"]].strip() in {"hops", "stands", "falls"}
+    gaits = [rows[k][col["gait"]].strip() for k in sorted(rows) if k[0] == "DDPG"]
+    assert gaits.count("stands") == 7 and gaits.count("falls") == 1  # as the gait table counts them

@@ -158,21 +158,27 @@ def _runs(a: StudyAnalysis) -> str:
                     "–" if attacked is None else f"{attacked:.0f}",
                     "–" if g is None else f"{g['episode_length']:.0f}",
                     "–" if g is None else f"{g['return_per_step']:.2f}",
+                    gait_of(g) or "–",
                     _number(c.get("q_bias"), "+.2f"),
                     _number(c.get("q_bias_ratio"), ".2f"),
                     _number(c.get("attack_drop"), "+.0f"),
                     c.get("attack_search") or "–",
+                    _number(c.get("judge_q_bias_ratio"), ".2f"),
+                    _number(c.get("judge_attack_drop"), "+.0f"),
                 ]
             )
     header = ["", "seed", "frames", "s / 1k steps", f"final eval return ({episodes} episodes)",
-              "under vertex attack", "nominal episode length", "return / step", "Q − MC return",
-              "Q / MC return", "attack drop", "attack search"]  # fmt: skip
+              "under vertex attack", "nominal episode length", "return / step", "gait", "Q − MC return",
+              "Q / MC return", "attack drop", "attack search", "judge Q / MC return",
+              "judge attack drop"]  # fmt: skip
     legend = (
         "`Q − MC return`, `Q / MC return`: the critic's Q(s, π(s)) on the states of the evaluation's "
         "nominal episodes against the discounted return they earned, in the update's reward units; "
         "`attack drop`: nominal return minus the return under the vertex attack at the run's training α, "
-        "paired by episode seed, with the search the attack ran; – where the run's evaluation record "
-        "predates these checks."
+        "paired by episode seed, with the search the attack ran; `gait` as in the gait table; `judge …`: "
+        "the family's judge critic's Q / MC return on the run's nominal episodes and the drop its vertex "
+        "attack caused at the training α (– where the run was evaluated without a judge, or its evaluation "
+        "record predates these checks)."
     )
     return _section("Runs", _table(header, rows), legend)
 
