@@ -123,6 +123,22 @@ def test_record_is_small_additive_and_reevaluates_to_the_same_returns(study, tmp
     assert record_sweep(study / "grid", record / "grid", training=False) == [
         p.parent.name for p in sorted((study / "grid").glob("*/grid.json"))
     ]
+    # a later rerun of an evaluation job with other overrides and nothing new (its grid.json unchanged)
+    # leaves the record's overrides; one whose grid.json changed replaces them
+    grid_job = sorted((study / "grid").glob("*/grid.json"))[0].parent
+    overrides = grid_job / ".hydra" / "overrides.yaml"
+    recorded_overrides = record / "grid" / grid_job.name / ".hydra" / "overrides.yaml"
+    saved_overrides, saved_grid = overrides.read_text(), (grid_job / "grid.json").read_text()
+    try:
+        overrides.write_text(saved_overrides + "- grid.workers=7\n")
+        assert record_sweep(study / "grid", record / "grid", training=False) == []
+        assert recorded_overrides.read_text() == saved_overrides
+        (grid_job / "grid.json").write_text(saved_grid.replace("{", "{ ", 1))  # same JSON, other bytes
+        assert record_sweep(study / "grid", record / "grid", training=False) == [grid_job.name]
+        assert recorded_overrides.read_text().endswith("- grid.workers=7\n")
+    finally:
+        overrides.write_text(saved_overrides)
+        (grid_job / "grid.json").write_text(saved_grid)
     run = record / "train" / jobs[0]
     assert not list(run.rglob("buffer")) and (run / "metrics.csv").exists()
     (state_file,) = run.glob("checkpoints/checkpoint-*/state.pt")

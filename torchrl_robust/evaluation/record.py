@@ -24,7 +24,10 @@ whose shared overrides differ from those already recorded there is refused, neve
 
 Recording is additive: jobs already in the record and absent from the sweeps stay, a
 job present in both is replaced by the sweep's (it is newer), and an unfinished training
-run is not recorded.
+run is not recorded. An evaluation job whose ``grid.json`` is the recorded one, byte for
+byte, is left as recorded: rerun in a later session with other overrides (``grid.workers``)
+and nothing new to evaluate, it would otherwise replace the record's ``.hydra/`` with an
+invocation that computed none of its numbers.
 """
 
 from __future__ import annotations
@@ -85,6 +88,14 @@ def _record_job(job: Path, dest: Path, training: bool, overrides: list[str] | No
     _replace_dir(tmp, dest)
 
 
+def _same_grid(job: Path, dest: Path) -> bool:
+    # a job rerun only to add runs rewrites its .hydra/ even where it evaluated nothing new (every run
+    # resumed): its grid.json is then left byte for byte as it was, and the record keeps the .hydra/ of
+    # the invocation that made those numbers
+    recorded = dest / GRID_FILE
+    return recorded.is_file() and recorded.read_bytes() == (job / GRID_FILE).read_bytes()
+
+
 def _shared_overrides(job: Path) -> list[str]:
     """A seed-stacked job's overrides without its ``seeds=`` item: what its seeds have in common."""
     overrides = yaml.safe_load((job / ".hydra" / "overrides.yaml").read_text()) or []
@@ -126,6 +137,7 @@ def record_sweep(sweep_dir: str | Path, out_dir: str | Path, *, training: bool) 
 
     Returns:
         The recorded jobs' folder names; ``<job>/seed-<s>`` for each seed of a seed-stacked job.
+        An evaluation job whose ``grid.json`` equals the recorded one is left as it is and not named.
 
     Raises:
         ValueError: a seed-stacked job's shared overrides differ from those of the seeds already
@@ -154,7 +166,7 @@ def record_sweep(sweep_dir: str | Path, out_dir: str | Path, *, training: bool) 
             recorded += _record_seed_job(job, dest)
             continue
         done = run_complete(job) if training else (job / GRID_FILE).exists()
-        if not done:
+        if not done or (not training and _same_grid(job, dest)):
             continue
         out.mkdir(parents=True, exist_ok=True)
         _record_job(job, out / job.name, training)
