@@ -17,7 +17,8 @@ too: ``floor@64-64``), ``ear@64-64/s8`` is EAR-DDPG with 8 seeds stacked in one 
 1,000 steps are per job step (one step of every seed); ``seed-steps/s`` counts ``S`` per step,
 and ``gain`` is that over the single-seed case of the same algorithm and size. ``--suite seeds``
 times the throughput table of ``benchmarks/README.md`` (64-64 single, floor, S = 1, 4, 8; and
-400-300 single and floor).
+400-300 single and floor); ``--suite study_jobs`` every training setting of the Hopper-v4 study
+(``docs/results/hopper-v4-v2/train.sh``, 64-64) at S = 1, 2 and 4, for sizing its jobs.
 
 ``--compile default|reduce-overhead`` adds a compiled twin of every case (``<case>+compiled``:
 the trainer's ``compile=<mode>``, ``torch.compile`` of the hand-written update for the
@@ -56,7 +57,13 @@ CASES = {
     "ar_1_alternate": ["algo=ar_ddpg", "algo.update_ratio=1", "algo.schedule=alternate"],
     "ear": ["algo=ear_ddpg", "algo.search=exhaustive"],
     "ear_sign": ["algo=ear_ddpg", "algo.search=sign"],
+    "td3": ["algo=td3"],
+    "ar_td3_1": ["algo=ar_td3", "algo.update_ratio=1", "algo.schedule=extra"],
+    "ear_td3": ["algo=ear_td3", "algo.search=exhaustive"],
 }
+# the settings of the Hopper-v4 study's training jobs (docs/results/hopper-v4-v2/train.sh), by its names
+STUDY_SETTINGS = {"ddpg": "ddpg", "ar_ddpg_10": "ar_10_extra", "ar_ddpg_1": "ar_1_extra", "ear_ddpg": "ear",
+                  "td3": "td3", "ar_td3_1": "ar_td3_1", "ear_td3": "ear_td3"}  # fmt: skip
 
 
 SUITES = {
@@ -64,6 +71,9 @@ SUITES = {
         "ddpg@64-64", "floor@64-64", "ddpg@64-64/s1", "ddpg@64-64/s4", "ddpg@64-64/s8",
         "ear@64-64", "ear@64-64/s1", "ear@64-64/s4", "ear@64-64/s8", "ddpg", "floor",
     ],
+    # what a study job of each setting costs at S = 1, 2, 4 seeds per job, beside ddpg@64-64/s1 (the
+    # 30-second probe DESIGN.md sizes a session's jobs with): the planning table of hopper-v4-v2
+    "study_jobs": [f"{case}@64-64/s{s}" for case in STUDY_SETTINGS.values() for s in (1, 2, 4)],
 }  # fmt: skip
 
 

@@ -297,14 +297,9 @@ def test_checks_reach_grid_csv_summary_and_the_report(good, tmp_path):
     episodes = load_episodes(tmp_path / "sweep")
     md = render_markdown(analyse_study(training, episodes), "$runs")
     header, _, new, old = [ln for ln in md.splitlines() if ln.startswith("|")]
-    assert header.endswith(
-        "| gait | Q − MC return | Q / MC return | attack drop | attack search | judge Q / MC return "
-        "| judge attack drop |"
-    )
-    # evaluated without a judge: the judge columns say so
+    assert header.endswith("| Q − MC return | Q / MC return | attack drop | attack search |")
     assert new.endswith(
-        f"| {run['q_bias']:+.2f} | {run['q_bias_ratio']:.2f} | {run['attack_drop']:+.0f} | exhaustive "
-        "| – | – |"
+        f"| {run['q_bias']:+.2f} | {run['q_bias_ratio']:.2f} | {run['attack_drop']:+.0f} | exhaustive |"
     )
-    assert old.endswith("| – | – | – | – | – | – | – |")
+    assert old.endswith("| – | – | – | – |")
     assert not torch.isnan(torch.tensor(run["q_bias"]))

@@ -142,44 +142,53 @@ def _runs(a: StudyAnalysis) -> str:
     if not a.training:
         return ""
     episodes = "/".join(sorted({str(r["eval_episodes"]) for r in a.training}))
+    # a study evaluated with judge critics gets each run's gait label and its judge's checks; one whose
+    # records predate judges (the first Hopper edition) keeps the table it was published with
+    judged = any(c.get("judge_attack_drop") is not None for c in a.checks.values())
     rows = []
     for lb in a.timing:  # the training runs' labels, in display order
         for r in sorted((r for r in a.training if r["label"] == lb), key=lambda r: r["seed"]):
             attacked = r.get("final_eval_return_vertex_adversary")
             g = a.gait.get((r["label"], r["seed"]))
             c = a.checks.get((r["label"], r["seed"]), {})
-            rows.append(
-                [
-                    r["label"],
-                    str(r["seed"]),
-                    f"{r['frames']:,}",
-                    f"{r['sec_per_1k_steps']:.2f}",
-                    f"{r['final_eval_return']:.0f}",
-                    "–" if attacked is None else f"{attacked:.0f}",
-                    "–" if g is None else f"{g['episode_length']:.0f}",
-                    "–" if g is None else f"{g['return_per_step']:.2f}",
+            row = [
+                r["label"],
+                str(r["seed"]),
+                f"{r['frames']:,}",
+                f"{r['sec_per_1k_steps']:.2f}",
+                f"{r['final_eval_return']:.0f}",
+                "–" if attacked is None else f"{attacked:.0f}",
+                "–" if g is None else f"{g['episode_length']:.0f}",
+                "–" if g is None else f"{g['return_per_step']:.2f}",
+                _number(c.get("q_bias"), "+.2f"),
+                _number(c.get("q_bias_ratio"), ".2f"),
+                _number(c.get("attack_drop"), "+.0f"),
+                c.get("attack_search") or "–",
+            ]
+            if judged:
+                row += [
                     gait_of(g) or "–",
-                    _number(c.get("q_bias"), "+.2f"),
-                    _number(c.get("q_bias_ratio"), ".2f"),
-                    _number(c.get("attack_drop"), "+.0f"),
-                    c.get("attack_search") or "–",
                     _number(c.get("judge_q_bias_ratio"), ".2f"),
                     _number(c.get("judge_attack_drop"), "+.0f"),
                 ]
-            )
+            rows.append(row)
     header = ["", "seed", "frames", "s / 1k steps", f"final eval return ({episodes} episodes)",
-              "under vertex attack", "nominal episode length", "return / step", "gait", "Q − MC return",
-              "Q / MC return", "attack drop", "attack search", "judge Q / MC return",
-              "judge attack drop"]  # fmt: skip
+              "under vertex attack", "nominal episode length", "return / step", "Q − MC return",
+              "Q / MC return", "attack drop", "attack search"]  # fmt: skip
     legend = (
         "`Q − MC return`, `Q / MC return`: the critic's Q(s, π(s)) on the states of the evaluation's "
         "nominal episodes against the discounted return they earned, in the update's reward units; "
         "`attack drop`: nominal return minus the return under the vertex attack at the run's training α, "
-        "paired by episode seed, with the search the attack ran; `gait` as in the gait table; `judge …`: "
-        "the family's judge critic's Q / MC return on the run's nominal episodes and the drop its vertex "
-        "attack caused at the training α (– where the run was evaluated without a judge, or its evaluation "
-        "record predates these checks)."
+        "paired by episode seed, with the search the attack ran; – where the run's evaluation record "
+        "predates these checks."
     )
+    if judged:
+        header += ["gait", "judge Q / MC return", "judge attack drop"]
+        legend += (
+            " `gait`: as in the gait table, from the nominal episodes' length and return per step; "
+            "`judge …`: the family's judge critic's Q / MC return on the run's nominal episodes and the "
+            "drop its vertex attack caused at the training α (– for a run evaluated without a judge)."
+        )
     return _section("Runs", _table(header, rows), legend)
 
 
