@@ -135,6 +135,9 @@ def test_a_job_killed_between_runs_resumes_after_its_last_finished_run(good, tmp
     evaluated.clear()
     assert _job(runs, tmp_path / "job")["reused"] and evaluated == []
     assert _job(f"{runs}/", tmp_path / "job")["reused"]  # checkpoint=x/ is checkpoint=x
+    monkeypatch.chdir(tmp_path)  # and so are ./x and x relative to the working directory
+    assert _job("./runs", tmp_path / "job")["reused"] and _job("runs", tmp_path / "job")["reused"]
+    assert evaluated == []
     # killed after a new run's entry was saved but before grid.json was rewritten: the rerun
     # evaluates nothing and still writes the whole job
     _copy(good, runs / "d", seed=3)

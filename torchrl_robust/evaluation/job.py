@@ -90,8 +90,14 @@ def _checkpoint_state(run_dir: Path) -> tuple[int, bool] | None:
     return None if loaded is None else (int(loaded[0]["run_state"]["frames"]), run_complete(run_dir))
 
 
+def _same_path(path: str | Path) -> str:
+    # how a job's earlier files are matched to this invocation: x/, ./x and the absolute x are one folder
+    # (relative paths are relative to the working directory, which run.py keeps: Hydra does not chdir)
+    return os.path.abspath(path)
+
+
 def _reusable(out_dir: Path, checkpoint: str, request: dict) -> dict[str, tuple[dict, bool]]:
-    """``run_dir`` → (its entry in the job's earlier files, whether from ``grid.json``), for the same request.
+    """Absolute ``run_dir`` → (its entry in the earlier files, whether from ``grid.json``), same request.
 
     Failed entries and those written before the per-run checks are not reused. The progress
     file is read after ``grid.json``, so where both hold a run its newer entry is kept.
@@ -100,10 +106,10 @@ def _reusable(out_dir: Path, checkpoint: str, request: dict) -> dict[str, tuple[
     for payload, final in ((read_grid(out_dir), True), (_read_progress(out_dir), False)):
         if payload is None or payload.get("grid") != request:
             continue
-        if os.path.normpath(str(payload.get("checkpoint"))) != os.path.normpath(checkpoint):  # x/ is x
+        if _same_path(str(payload.get("checkpoint"))) != _same_path(checkpoint):
             continue
         reusable.update(
-            (r["run"]["run_dir"], (r, final))
+            (_same_path(r["run"]["run_dir"]), (r, final))
             for r in payload["runs"]
             if r["run"].get("status") != "failed" and "attack_drop" in r["run"]
         )
@@ -176,7 +182,7 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     earlier = _reusable(out_dir, str(cfg.checkpoint), request) if cfg.resume else {}
     runs, reused, unchanged, evaluated_s = [], 0, True, 0.0
     for run_dir in run_dirs:
-        entry, final = earlier.get(str(run_dir), (None, False))
+        entry, final = earlier.get(_same_path(run_dir), (None, False))
         if entry is not None and _checkpoint_state(run_dir) == (
             entry["run"]["frames"],
             entry["run"]["complete"],
