@@ -72,7 +72,8 @@ SUITES = {
         "ear@64-64", "ear@64-64/s1", "ear@64-64/s4", "ear@64-64/s8", "ddpg", "floor",
     ],
     # what a study job of each setting costs at S = 1, 2, 4 seeds per job, beside ddpg@64-64/s1 (the
-    # 30-second probe DESIGN.md sizes a session's jobs with): the planning table of hopper-v4-v2
+    # 30-second probe DESIGN.md sizes a session's jobs with): the planning table of hopper-v4-v2; no
+    # unstacked case, as the study's jobs are all stacked (the gain column stays empty)
     "study_jobs": [f"{case}@64-64/s{s}" for case in STUDY_SETTINGS.values() for s in (1, 2, 4)],
 }  # fmt: skip
 

@@ -161,21 +161,30 @@ def test_runs_table_of_the_record_shows_each_runs_gait_and_judge_checks():
     record = ROOT / "docs/results/hopper-v4-v2/record"
     training = load_training(record / "train")
     actions = load_episodes(record / "action_perturbation")
-    md = render_markdown(analyse_study(training, [], actions), "$runs")
+    analysis = analyse_study(training, [], actions)
+    md = render_markdown(analysis, "$runs")
     lines = [ln.strip("|").split(" | ") for ln in md.splitlines() if ln.startswith("| ")]
     header, rows = [c.strip() for c in lines[0]], {(r[0].strip(), int(r[1])): r for r in lines[1:]}
     col = {name: header.index(name) for name in ("gait", "judge Q / MC return", "judge attack drop")}
-    recorded = {}
+    # each run's evaluation entry, found by its recorded run folder
+    evaluated = {}
     for path in (record / "action_perturbation").glob("*/grid.json"):
         for entry in json.loads(path.read_text())["runs"]:
-            run = entry["run"]
-            recorded[run["run_dir"].rstrip("/").split("/")[-2:][0], run["seed"]] = run
+            evaluated[(ROOT / entry["run"]["run_dir"]).resolve()] = entry["run"]  # relative to the repo
     assert len(rows) == len(training) >= 11
-    label_dir = {"DDPG": "ddpg", "EAR-DDPG": "ear_ddpg"}
-    for (label, seed), row in rows.items():
-        run = recorded[label_dir[label], seed]
+    gaits = {}
+    for r in training:
+        row, run = rows[r["label"], r["seed"]], evaluated.get(Path(r["run_dir"]).resolve())
+        if run is None:  # trained, not evaluated yet: nothing to show
+            assert [row[col[c]].strip() for c in col] == ["–", "–", "–"]
+            continue
         assert row[col["judge Q / MC return"]].strip() == f"{run['judge_q_bias_ratio']:.2f}"
         assert row[col["judge attack drop"]].strip() == f"{run['judge_attack_drop']:+.0f}"
-        assert row[col["gait"]].strip() in {"hops", "stands", "falls"}
-    gaits = [rows[k][col["gait"]].strip() for k in sorted(rows) if k[0] == "DDPG"]
-    assert gaits.count("stands") == 7 and gaits.count("falls") == 1  # as the gait table counts them
+        gaits.setdefault(r["label"], []).append(row[col["gait"]].strip())
+    # the per-run labels add up to the gait table's counts
+    gait_md = render_markdown(analysis, "$gait")
+    for label, labels in gaits.items():
+        (line,) = [ln for ln in gait_md.splitlines() if ln.startswith(f"| {label} |")]
+        counts = [int(c) for c in line.strip("|").split(" | ")[2:5]]
+        assert counts == [labels.count(g) for g in ("hops", "stands", "falls")], label
+    assert gaits["DDPG"].count("stands") == 7  # as DESIGN.md's first reads say

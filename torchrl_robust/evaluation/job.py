@@ -91,9 +91,10 @@ def _checkpoint_state(run_dir: Path) -> tuple[int, bool] | None:
 
 
 def _same_path(path: str | Path) -> str:
-    # how a job's earlier files are matched to this invocation: x/, ./x and the absolute x are one folder
-    # (relative paths are relative to the working directory, which run.py keeps: Hydra does not chdir)
-    return os.path.abspath(path)
+    # how a job's earlier files are matched to this invocation: x/, ./x, the absolute x and a link to it
+    # are one folder, as in sweep.mark_duplicates (relative paths are relative to the working directory,
+    # which run.py keeps: Hydra does not chdir)
+    return str(Path(path).resolve())
 
 
 def _reusable(out_dir: Path, checkpoint: str, request: dict) -> dict[str, tuple[dict, bool]]:

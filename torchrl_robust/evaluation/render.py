@@ -144,7 +144,7 @@ def _runs(a: StudyAnalysis) -> str:
     episodes = "/".join(sorted({str(r["eval_episodes"]) for r in a.training}))
     # a study evaluated with judge critics gets each run's gait label and its judge's checks; one whose
     # records predate judges (the first Hopper edition) keeps the table it was published with
-    judged = any(c.get("judge_attack_drop") is not None for c in a.checks.values())
+    judged = any(c.get("judge") is not None for c in a.checks.values())
     rows = []
     for lb in a.timing:  # the training runs' labels, in display order
         for r in sorted((r for r in a.training if r["label"] == lb), key=lambda r: r["seed"]):
