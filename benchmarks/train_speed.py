@@ -61,9 +61,9 @@ CASES = {
     "ar_td3_1": ["algo=ar_td3", "algo.update_ratio=1", "algo.schedule=extra"],
     "ear_td3": ["algo=ear_td3", "algo.search=exhaustive"],
 }
-# the settings of the Hopper-v4 study's training jobs (docs/results/hopper-v4-v2/train.sh), by its names
-STUDY_SETTINGS = {"ddpg": "ddpg", "ar_ddpg_10": "ar_10_extra", "ar_ddpg_1": "ar_1_extra", "ear_ddpg": "ear",
-                  "td3": "td3", "ar_td3_1": "ar_td3_1", "ear_td3": "ear_td3"}  # fmt: skip
+# the cases of the Hopper-v4 study's training settings (docs/results/hopper-v4-v2/train.sh: ddpg,
+# ar_ddpg_10, ar_ddpg_1, ear_ddpg, td3, ar_td3_1, ear_td3, in that order)
+STUDY_CASES = ("ddpg", "ar_10_extra", "ar_1_extra", "ear", "td3", "ar_td3_1", "ear_td3")
 
 
 SUITES = {
@@ -74,7 +74,7 @@ SUITES = {
     # what a study job of each setting costs at S = 1, 2, 4 seeds per job, beside ddpg@64-64/s1 (the
     # 30-second probe DESIGN.md sizes a session's jobs with): the planning table of hopper-v4-v2; no
     # unstacked case, as the study's jobs are all stacked (the gain column stays empty)
-    "study_jobs": [f"{case}@64-64/s{s}" for case in STUDY_SETTINGS.values() for s in (1, 2, 4)],
+    "study_jobs": [f"{case}@64-64/s{s}" for case in STUDY_CASES for s in (1, 2, 4)],
 }  # fmt: skip
 
 

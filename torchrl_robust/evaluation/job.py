@@ -26,6 +26,7 @@ from torchrl_robust.evaluation.sweep import (
     RUN_CHECKS,
     EvaluationWarning,
     base_status,
+    dir_key,
     mark_duplicates,
     read_grid,
 )
@@ -90,13 +91,6 @@ def _checkpoint_state(run_dir: Path) -> tuple[int, bool] | None:
     return None if loaded is None else (int(loaded[0]["run_state"]["frames"]), run_complete(run_dir))
 
 
-def _same_path(path: str | Path) -> str:
-    # how a job's earlier files are matched to this invocation: x/, ./x, the absolute x and a link to it
-    # are one folder, as in sweep.mark_duplicates (relative paths are relative to the working directory,
-    # which run.py keeps: Hydra does not chdir)
-    return str(Path(path).resolve())
-
-
 def _reusable(out_dir: Path, checkpoint: str, request: dict) -> dict[str, tuple[dict, bool]]:
     """Absolute ``run_dir`` → (its entry in the earlier files, whether from ``grid.json``), same request.
 
@@ -107,10 +101,10 @@ def _reusable(out_dir: Path, checkpoint: str, request: dict) -> dict[str, tuple[
     for payload, final in ((read_grid(out_dir), True), (_read_progress(out_dir), False)):
         if payload is None or payload.get("grid") != request:
             continue
-        if _same_path(str(payload.get("checkpoint"))) != _same_path(checkpoint):
+        if dir_key(str(payload.get("checkpoint"))) != dir_key(checkpoint):
             continue
         reusable.update(
-            (_same_path(r["run"]["run_dir"]), (r, final))
+            (dir_key(r["run"]["run_dir"]), (r, final))
             for r in payload["runs"]
             if r["run"].get("status") != "failed" and "attack_drop" in r["run"]
         )
@@ -183,7 +177,7 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     earlier = _reusable(out_dir, str(cfg.checkpoint), request) if cfg.resume else {}
     runs, reused, unchanged, evaluated_s = [], 0, True, 0.0
     for run_dir in run_dirs:
-        entry, final = earlier.get(_same_path(run_dir), (None, False))
+        entry, final = earlier.get(dir_key(run_dir), (None, False))
         if entry is not None and _checkpoint_state(run_dir) == (
             entry["run"]["frames"],
             entry["run"]["complete"],

@@ -46,6 +46,7 @@ __all__ = [
     "RUN_STATUSES",
     "EvaluationWarning",
     "base_status",
+    "dir_key",
     "evaluation_records",
     "grid_records",
     "job_dirs",
@@ -146,8 +147,20 @@ def mark_duplicates(runs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return marked
 
 
+def dir_key(path: str | Path) -> str:
+    """One spelling of a run or checkpoint folder: ``x/``, ``./x``, the absolute ``x`` and a link agree.
+
+    Relative paths are read against the working directory, which ``run.py`` keeps (Hydra does not chdir).
+
+    Examples:
+        >>> dir_key("runs/a/") == dir_key("./runs/a")
+        True
+    """
+    return str(Path(path).resolve())
+
+
 def _same_dir(a: str | None, b: str | None) -> bool:
-    return a is not None and b is not None and Path(a).resolve() == Path(b).resolve()
+    return a is not None and b is not None and dir_key(a) == dir_key(b)
 
 
 def job_dirs(sweep_dir: str | Path) -> list[Path]:
