@@ -131,6 +131,8 @@ class TrainerCase:
             ]
         )
         self.trainer = SeedStackTrainer(cfg, workdir) if seeds else Trainer(cfg, workdir)
+        # the study report's label, so a report can pair this case with its runs (evaluation.cost)
+        self.label = self.trainer.algorithm.label
         self.collector = self.trainer.make_collector()
         self.batches = iter(self.collector)
         # fill the buffer and run the first updates before any timing
@@ -216,6 +218,7 @@ def main() -> None:
         rows.append(
             {
                 "case": n,
+                "label": getattr(cases[n], "label", None),  # None: the hand-written floor
                 "seeds": seeds_of[n],
                 "seed_steps_per_s": seed_steps[n],
                 "gain_over_single_seed": seed_steps[n] / seed_steps[single]

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from torchrl_robust.evaluation.cost import same_vm_cost
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -94,6 +96,11 @@ def test_benchmark_commands_run(tmp_path):
     assert (
         set(rows) == {"ddpg", "ar_1_extra", "ear", "floor"} and rows["ar_1_extra"]["ratio_to_ar_1_extra"] == 1
     )
+    # each case names its algorithm as the report does, so a study report can pair it with its runs
+    assert [rows[c]["label"] for c in ("ddpg", "ar_1_extra", "ear", "floor")] == [
+        "DDPG", "AR-DDPG (1:1)", "EAR-DDPG", None]  # fmt: skip
+    cost = {c["label"]: c for c in same_vm_cost(json.loads(out.read_text()), "AR-DDPG (1:1)")}
+    assert cost["AR-DDPG (1:1)"]["ratio_median"] == 1 and cost["EAR-DDPG"]["ratio_median"] > 0
     out = tmp_path / "vertex.json"
     cmd = [sys.executable, "benchmarks/vertex_search.py", "--dims", "3", "--batches", "4", "--out", str(out)]
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)

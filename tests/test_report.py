@@ -427,3 +427,32 @@ def test_planned_comparisons_are_holm_corrected_with_effect_sizes_and_power():
     parser = __import__("argparse").ArgumentParser()
     assert _pair(parser, "EAR-DDPG:AR-DDPG (1:1)") == ("EAR-DDPG", "AR-DDPG (1:1)")
     assert _pair(parser, "AR-DDPG (1:1):DDPG") == ("AR-DDPG (1:1)", "DDPG")
+
+
+def test_same_vm_cost_pairs_each_case_with_its_reference_round_by_round():
+    """The benchmark's ratio is per round (a slow round cancels), at the same S, beside the runs' own."""
+    bench = {"rows": [
+        {"case": "ar_1_extra@64-64/s2", "label": "AR-DDPG (1:1)", "seeds": 2, "rounds": [10.0, 20.0]},
+        {"case": "ear@64-64/s2", "label": "EAR-DDPG", "seeds": 2, "rounds": [12.0, 22.0]},
+        {"case": "ear@64-64/s1", "label": "EAR-DDPG", "seeds": 1, "rounds": [8.0, 9.0]},
+        {"case": "floor@64-64", "label": None, "seeds": 1, "rounds": [3.0, 3.0]},
+    ]}  # fmt: skip
+    row = {"label": "DDPG", "seed": 0, "kind": "none", "mass": 1.0, "friction": 1.0, "level": 0.0,
+           "alpha": 0.1, "returns": [10.0, 12.0], "episode_seeds": [7, 8]}  # fmt: skip
+    analysis = analyse_study([], [row], cost_benchmark=bench)
+    by = {(c["label"], c["seeds"]): c for c in analysis.same_vm_cost}
+    assert set(by) == {("AR-DDPG (1:1)", 2), ("EAR-DDPG", 2), ("EAR-DDPG", 1)}  # the floor has no label
+    # per-round ratios 1.2 and 1.1: their median, not the ratio of the medians (17 / 15)
+    assert by["EAR-DDPG", 2]["ratio_median"] == pytest.approx(1.15)
+    assert by["EAR-DDPG", 1]["ratio_median"] is None  # no reference case at S = 1
+    md = render_markdown(analysis, "$training_cost")
+    assert "| EAR-DDPG | 2 | 17.00 | 8.50 | 1.15 (1.10–1.20) |" in md
+    assert "| EAR-DDPG | 1 | 8.50 | 8.50 | – |" in md
+    assert "same_vm_cost" in analysis.to_json() and "same_vm_cost" not in analyse_study([], [row]).to_json()
+    # a benchmark written before train_speed.py labelled its cases cannot be paired with the runs
+    old = json.loads((ROOT / "benchmarks" / "results_study_jobs_hopper_cpu.json").read_text())
+    with pytest.raises(ValueError, match=r"have no 'label'.*measure again"):
+        analyse_study([], [row], cost_benchmark=old)
+    short = {"rows": [*bench["rows"][:1], {**bench["rows"][1], "rounds": [12.0]}]}
+    with pytest.raises(ValueError, match="ran 1 rounds and AR-DDPG \\(1:1\\) 2"):
+        analyse_study([], [row], cost_benchmark=short)

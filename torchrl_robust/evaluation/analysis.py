@@ -34,13 +34,14 @@ from __future__ import annotations
 
 import statistics
 from collections import defaultdict
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
 from torchrl.collectors import paired_comparison
 
+from torchrl_robust.evaluation.cost import same_vm_cost
 from torchrl_robust.evaluation.stats import (
     aggregate_intervals,
     compare_across_seeds,
@@ -253,6 +254,8 @@ class StudyAnalysis:
         comparisons: :func:`planned_comparisons` of ``pairs`` (Holm-corrected per score).
         aggregates: label → rliable IQM / mean / median over runs × grid cells (:func:`grid_aggregates`).
         profiles: the performance profiles over the same matrices (:func:`grid_aggregates`).
+        same_vm_cost: each algorithm's cost relative to ``reference`` measured on one machine in
+            interleaved rounds (:func:`~.cost.same_vm_cost`; empty without a benchmark).
     """
 
     subject: str
@@ -274,6 +277,7 @@ class StudyAnalysis:
     comparisons: list[dict]
     aggregates: dict[str, dict[str, float]]
     profiles: dict[str, Any]
+    same_vm_cost: list[dict] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         """The numbers of ``results.json``, keyed ``"<label>|seed=<seed>"`` where per run."""
@@ -289,6 +293,8 @@ class StudyAnalysis:
             "comparisons": self.comparisons,
             "aggregates": self.aggregates,
             "profiles": self.profiles,
+            # only with a benchmark: a report made without one keeps its results.json as it was
+            **({"same_vm_cost": self.same_vm_cost} if self.same_vm_cost else {}),
         }
 
 
@@ -476,6 +482,7 @@ def analyse_study(
     reference: str = "AR-DDPG (1:1)",
     comparisons: Sequence[tuple[str, str]] | None = None,
     reps: int = 5_000,
+    cost_benchmark: Mapping[str, Any] | None = None,
 ) -> StudyAnalysis:
     """Scores every run and compares ``subject`` with each other algorithm, both ways.
 
@@ -488,6 +495,9 @@ def analyse_study(
         comparisons: the planned ``(first, second)`` pairs, the family Holm corrects over;
             ``None``: ``subject`` against each other algorithm.
         reps: bootstrap resamples of rliable's intervals.
+        cost_benchmark: a ``benchmarks/train_speed.py`` JSON timing the algorithms on one machine
+            (:func:`~.cost.same_vm_cost`), for the cost ratio the runs' own timings, from
+            machines of different speed, cannot give.
 
     A planned pair naming an algorithm without scored runs (not trained or evaluated yet, or
     a typo) gets no row and still counts in its family (:func:`planned_comparisons`); the
@@ -530,4 +540,5 @@ def analyse_study(
         comparisons=planned_comparisons(scores, pairs, metrics),
         aggregates=aggregates,
         profiles=profiles,
+        same_vm_cost=[] if cost_benchmark is None else same_vm_cost(cost_benchmark, reference),
     )

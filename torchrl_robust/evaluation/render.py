@@ -103,9 +103,35 @@ def _verdict(c: dict) -> str:
     return "not significant"
 
 
+def _same_vm_cost(a: StudyAnalysis) -> list[str]:
+    if not a.same_vm_cost:
+        return []
+    rows = [
+        [
+            c["label"],
+            str(c["seeds"]),
+            f"{c['sec_per_1k_median']:.2f}",
+            f"{c['sec_per_1k_per_seed']:.2f}",
+            "–"
+            if c["ratio_median"] is None
+            else f"{c['ratio_median']:.2f} ({c['ratio_min']:.2f}–{c['ratio_max']:.2f})",
+        ]
+        for c in a.same_vm_cost
+    ]
+    header = ["", "seeds per job (S)", "s / 1k job steps, median", "per seed", f"/ {a.reference}, per round"]
+    rounds = sorted({c["rounds"] for c in a.same_vm_cost})
+    return [
+        "**On one machine** (`benchmarks/train_speed.py`: every case timed in turn within each of "
+        f"{'/'.join(map(str, rounds))} interleaved rounds of one process; the ratio is the median of "
+        "the per-round ratios, with their range). The runs above were trained in sessions whose machines "
+        "differed in speed, so only this table's ratios compare the algorithms' cost alone.",
+        _table(header, rows),
+    ]
+
+
 def _training_cost(a: StudyAnalysis) -> str:
     if not a.training:
-        return ""
+        return "" if not a.same_vm_cost else _section("Training cost", *_same_vm_cost(a))
     med = {lb: t["sec_per_1k_median"] for lb, t in a.timing.items()}
     stacks = {lb: sorted({stack_size(r) for r in a.training if r["label"] == lb}) for lb in a.timing}
     stacked = any(s != [1] for s in stacks.values())
@@ -135,7 +161,7 @@ def _training_cost(a: StudyAnalysis) -> str:
             "by S. Larger S amortises more, so a ratio compares the cost per seed only between labels "
             "trained at the same S."
         )
-    return _section("Training cost (Table-1 style, from the study's own runs)", *blocks)
+    return _section("Training cost (Table-1 style, from the study's own runs)", *blocks, *_same_vm_cost(a))
 
 
 def _runs(a: StudyAnalysis) -> str:

@@ -91,6 +91,7 @@ def write_report(
     template: str | Path | None = None,
     plots: bool = True,
     comparisons: list[tuple[str, str]] | None = None,
+    cost_benchmark: str | Path | None = None,
 ) -> dict[str, Any]:
     """Writes ``results.md``, ``results.json``, the summaries and plots to ``out_dir``; returns the JSON.
 
@@ -106,6 +107,8 @@ def write_report(
         plots: draw the figures (needs matplotlib).
         comparisons: the planned ``(first, second)`` pairs Holm corrects over
             (:func:`~.analysis.analyse_study`; default: ``subject`` against each other algorithm).
+        cost_benchmark: a ``benchmarks/train_speed.py --out`` JSON timing the algorithms on one
+            machine (:func:`~.cost.same_vm_cost`), shown beside the runs' own training cost.
     """
     out = Path(out_dir)
     sweeps = {"training": train_dir, "mass_friction": grid_dir, "action_perturbation": actions_dir}
@@ -115,6 +118,7 @@ def write_report(
                 f"the report's out_dir {out} is the {name} sweep it reads: pick another folder "
                 "(the inputs are only read)."
             )
+    benchmark = None if cost_benchmark is None else json.loads(Path(cost_benchmark).read_text())
     template_text = None if template is None else Path(template).read_text()
     if template_text is not None:
         check_template(template_text)  # before anything is written
@@ -127,7 +131,13 @@ def write_report(
     episodes = load_episodes(grid_dir)
     actions = load_episodes(actions_dir) if actions_dir is not None else []
     analysis = analyse_study(
-        training, episodes, actions, subject=subject, reference=reference, comparisons=comparisons
+        training,
+        episodes,
+        actions,
+        subject=subject,
+        reference=reference,
+        comparisons=comparisons,
+        cost_benchmark=benchmark,
     )
     markdown = render_markdown(analysis, template_text)
 
@@ -176,11 +186,18 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         help="a Markdown template for results.md ($name sections; default: none of a study's prose)",
     )
+    parser.add_argument(
+        "--cost-benchmark",
+        type=Path,
+        help="a benchmarks/train_speed.py --out JSON: the algorithms' cost ratios on one machine",
+    )
     args = parser.parse_args(argv)
     for name in ("train", "grid", "actions"):
         path = getattr(args, name)
         if path is not None and not path.is_dir():
             parser.error(f"--{name} {path} is not a folder")
+    if args.cost_benchmark is not None and not args.cost_benchmark.is_file():
+        parser.error(f"--cost-benchmark {args.cost_benchmark} is not a file")
     if args.template is not None and not args.template.is_file():
         parser.error(f"--template {args.template} is not a file")
     comparisons = None if args.compare is None else [_pair(parser, c) for c in args.compare]
@@ -193,6 +210,7 @@ def main(argv: list[str] | None = None) -> int:
         reference=args.reference,
         template=args.template,
         comparisons=comparisons,
+        cost_benchmark=args.cost_benchmark,
     )
     print(f"[torchrl_robust] report -> {args.out / 'results.md'} ({len(payload['scores'])} runs scored)")
     return 0

@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # Hopper-v4 study, second edition: evaluation of the recorded runs, its record, the report.
-#   bash docs/results/hopper-v4-v2/reproduce.sh [eval|record|report|all]
+#   bash docs/results/hopper-v4-v2/reproduce.sh [eval|record|report|all|cost]
 # Training is train.sh (one seed-stacked job per setting and seed group, recorded as it ends: DESIGN.md).
 # Everything here reads the record in git, so it runs on a fresh clone. Every evaluation job resumes: rerun
 # the same command after an interruption (a job whose grid.json answers the same grid is skipped, and one
 # cut midway resumes at its first unfinished run). The evaluation can be spread over sessions: a job starts
 # from its recorded grid.json when $EVAL has none, so only the runs added since it was recorded are run.
+# `cost` (not part of `all`: ~30 min, on free cores) times every training setting on this one machine in
+# interleaved rounds into $RECORD/cost_same_vm.json: the runs come from sessions whose machines differ in speed,
+# so the report takes the algorithms' cost ratios from it, beside the runs' own.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 STUDY=docs/results/hopper-v4-v2
@@ -15,7 +18,7 @@ REPORT="${REPORT:-$STUDY/report}"
 read -r -a EVAL_ARGS <<< "${EVAL_OVERRIDES:-}"   # extra Hydra overrides (the tests shrink the grids with it)
 export WANDB_MODE="${WANDB_MODE:-disabled}"
 stage="${1:-all}"
-case "$stage" in eval|record|report|all) ;; *) echo "unknown stage '$stage': eval, record, report or all" >&2; exit 2 ;; esac
+case "$stage" in eval|record|report|all|cost) ;; *) echo "unknown stage '$stage': eval, record, report, all or cost" >&2; exit 2 ;; esac
 # the action axis: Tessler's random actions, the NR mix with a random adversary, and the worst vertex searched
 # with the run's own critic (vertex) and with its family's fixed judge critic (judge_vertex)
 ACTIONS='[none,"random_action:0.1","random_action:0.2","random_action:0.3","nr_random:0.1","nr_random:0.2","vertex:0.05","vertex:0.1","vertex:0.2","judge_vertex:0.05","judge_vertex:0.1","judge_vertex:0.2"]'
@@ -69,13 +72,21 @@ if [[ $stage == record || $stage == all ]]; then
   done
 fi
 
+if [[ $stage == cost ]]; then
+  # every train.sh setting at S = 1, 2 and 4, interleaved; 5 rounds of 1,000 frames each (the per-round
+  # ratio is the one the report shows)
+  python benchmarks/train_speed.py --suite study_jobs --rounds "${COST_ROUNDS:-5}" --out "$RECORD/cost_same_vm.json"
+fi
+
 if [[ $stage == report || $stage == all ]]; then
+  cost=()
+  [[ -f $RECORD/cost_same_vm.json ]] && cost=(--cost-benchmark "$RECORD/cost_same_vm.json")
   # the planned family (DESIGN.md), Holm-corrected per score
   python -m torchrl_robust.evaluation.report --train "$RECORD/train" --grid "$RECORD/mass_friction" \
     --actions "$RECORD/action_perturbation" --out "$REPORT" --template "$STUDY/results.template.md" \
     --compare "EAR-DDPG:AR-DDPG (1:1)" --compare "EAR-DDPG:AR-DDPG (10:1)" --compare "EAR-DDPG:DDPG" \
     --compare "AR-DDPG (1:1):DDPG" --compare "EAR-TD3:AR-TD3 (1:1)" --compare "EAR-TD3:TD3" \
-    --compare "AR-TD3 (1:1):TD3"
+    --compare "AR-TD3 (1:1):TD3" "${cost[@]}"
   if [[ -d $RECORD/author/mass_friction ]]; then  # the paper's own settings, reported apart (400-300 nets)
     python -m torchrl_robust.evaluation.report --train "$RECORD/author/train" --grid "$RECORD/author/mass_friction" \
       --actions "$RECORD/author/action_perturbation" --out "$REPORT/author" --compare "EAR-DDPG:AR-DDPG (1:1)"
