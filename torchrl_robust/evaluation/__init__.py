@@ -3,7 +3,7 @@
 Layers, each importing only those below it (``tests/test_evaluation.py`` checks):
 
 1. reading and numbers: :mod:`.sweep` (job folders, ``grid.json``, ``result.json``),
-   :mod:`.stats` (SciPy intervals and tests);
+   :mod:`.stats` (SciPy intervals and tests), :mod:`.cost` (training cost on one machine);
 2. evaluating and aggregating: :mod:`.grid`, :mod:`.summary` (``summary.csv``, algorithm labels),
    :mod:`.record`;
 3. :mod:`.job` (the ``checkpoint=`` job), :mod:`.plots`, :mod:`.study` (the report's inputs);

@@ -6,7 +6,9 @@ hand-written report next to it quotes them), ``results.json``, the three sweeps'
 ``summary_*.csv`` and ``heatmaps.png``, ``mass_curves.png``, ``learning_curves.png``, all in
 ``--out`` (with ``q_bias_curves.png`` and ``performance_profiles.png``); the input folders are
 only read. ``--compare FIRST:SECOND`` (repeatable) declares the planned family of comparisons
-that Holm's correction covers.
+that Holm's correction covers. ``--cost-benchmark <json>`` (a ``benchmarks/train_speed.py --out``
+file) adds the algorithms' cost ratios measured on one machine (:mod:`~torchrl_robust.evaluation.cost`)
+to the training-cost section: runs trained on machines of different speed cannot give them.
 
 The steps, one module each: read (:mod:`~torchrl_robust.evaluation.study`), statistics
 (:mod:`~torchrl_robust.evaluation.analysis`, with the SciPy, statsmodels and rliable calls of
