@@ -37,7 +37,7 @@ def same_vm_cost(benchmark: Mapping[str, Any], reference: str) -> list[dict[str,
         reference: the label every ratio is relative to (``"AR-DDPG (1:1)"``).
 
     Returns:
-        One dict per labelled case, sorted by S then label: ``label``, ``seeds`` (S),
+        One dict per labelled case, by S and in the benchmark's order within one S: ``label``, ``seeds`` (S),
         ``rounds`` (their number), ``sec_per_1k_median`` (per job step), ``sec_per_1k_per_seed``,
         and ``ratio_median``, ``ratio_min``, ``ratio_max`` (``None`` where no reference case
         ran at that S).
@@ -56,7 +56,7 @@ def same_vm_cost(benchmark: Mapping[str, Any], reference: str) -> list[dict[str,
     rows = [r for r in rows if r["label"] is not None]
     refs = {int(r["seeds"]): r for r in rows if r["label"] == reference}
     out = []
-    for r in sorted(rows, key=lambda r: (int(r["seeds"]), r["label"])):
+    for r in sorted(rows, key=lambda r: int(r["seeds"])):  # stable: the benchmark's case order within S
         seeds, rounds = int(r["seeds"]), [float(t) for t in r["rounds"]]
         ref = refs.get(seeds)
         ratios = None
