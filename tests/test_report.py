@@ -448,6 +448,7 @@ def test_same_vm_cost_pairs_each_case_with_its_reference_round_by_round():
     md = render_markdown(analysis, "$training_cost")
     assert "| EAR-DDPG | 2 | 17.00 | 8.50 | 1.15 (1.10–1.20) |" in md
     assert "| EAR-DDPG | 1 | 8.50 | 8.50 | – |" in md
+    assert "The runs above" not in md  # no training runs: the one-machine table stands alone
     assert "same_vm_cost" in analysis.to_json() and "same_vm_cost" not in analyse_study([], [row]).to_json()
     # a benchmark written before train_speed.py labelled its cases cannot be paired with the runs
     old = json.loads((ROOT / "benchmarks" / "results_study_jobs_hopper_cpu.json").read_text())

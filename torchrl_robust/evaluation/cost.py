@@ -30,7 +30,8 @@ def same_vm_cost(benchmark: Mapping[str, Any], reference: str) -> list[dict[str,
 
     The ratio is taken per round (case and reference timed in the same round, back to back)
     and summarised by its median and range, so a round the machine ran slow for both cancels.
-    Rows of cases not labelled with an algorithm (the hand-written floor) are left out.
+    Rows of cases not labelled with an algorithm (the hand-written floor) and compiled twins
+    (``<case>+compiled``, timed against their own references) are left out.
 
     Args:
         benchmark: ``train_speed.py --out`` JSON (``rows`` with ``label``, ``seeds``, ``rounds``).

@@ -123,8 +123,14 @@ def _same_vm_cost(a: StudyAnalysis) -> list[str]:
     return [
         "**On one machine** (`benchmarks/train_speed.py`: every case timed in turn within each of "
         f"{'/'.join(map(str, rounds))} interleaved rounds of one process; the ratio is the median of "
-        "the per-round ratios, with their range). The runs above were trained in sessions whose machines "
-        "differed in speed, so only this table's ratios compare the algorithms' cost alone.",
+        "the per-round ratios, with their range)."
+        # the runs' own table sits above it only where the study has training runs
+        + (
+            " The runs above were trained in sessions whose machines differed in speed, so only this "
+            "table's ratios compare the algorithms' cost alone."
+            if a.training
+            else ""
+        ),
         _table(header, rows),
     ]
 
