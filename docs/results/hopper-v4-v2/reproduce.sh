@@ -6,9 +6,10 @@
 # the same command after an interruption (a job whose grid.json answers the same grid is skipped, and one
 # cut midway resumes at its first unfinished run). The evaluation can be spread over sessions: a job starts
 # from its recorded grid.json when $EVAL has none, so only the runs added since it was recorded are run.
-# `cost` (not part of `all`: ~30 min, on free cores) times every training setting on this one machine in
-# interleaved rounds into $RECORD/cost_same_vm.json: the runs come from sessions whose machines differ in speed,
-# so the report takes the algorithms' cost ratios from it, beside the runs' own.
+# `cost` (not part of `all`: ~30 min of one core; a job beside it slows every case of a round alike, and the
+# ratios are paired per round) times every training setting on this one machine in interleaved rounds into
+# $RECORD/cost_same_vm.json: the runs come from sessions whose machines differ in speed, so the report takes
+# the algorithms' cost ratios from it, beside the runs' own.
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 STUDY=docs/results/hopper-v4-v2
