@@ -1,3 +1,3 @@
 - +sweep=mass_friction
-- grid.workers=1
+- grid.workers=2
 - checkpoint=docs/results/hopper-v4-v2/record/train/ear_ddpg/
