@@ -39,13 +39,13 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
         assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
         return proc.stdout
 
-    for setting, first, last in (
+    for seeds in (
         ("ddpg", 0, 1),
-        ("ear_ddpg", 0, 1),
+        ("ear_ddpg", "0,1"),  # a seed list, as for the seeds left over from a lost job
         ("judge_ddpg", 100, 100),
         ("judge_td3", 100, 100),
     ):
-        bash(v2 / "train.sh", setting, first, last)
+        bash(v2 / "train.sh", *seeds)
     record = tmp_path / "record"
     # as train.sh says, each group recorded on its own (in-process: record_sweep is the CLI's body)
     assert record_sweep(tmp_path / "out" / "train", record / "train", training=True) == [
@@ -188,3 +188,22 @@ def test_runs_table_of_the_record_shows_each_runs_gait_and_judge_checks():
         counts = [int(c) for c in line.strip("|").split(" | ")[2:5]]
         assert counts == [labels.count(g) for g in ("hops", "stands", "falls")], label
     assert gaits["DDPG"].count("stands") == 7  # as DESIGN.md's first reads say
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("ear_ddpg", "5", "3"), "first seed 5 is after last seed 3"),
+        (("ear_ddpg", "3,x"), "bad seed list '3,x'"),
+        (("ear_ddpg", "3,7", "9"), "bad seed list '3,7 9'"),
+        (("ear_ddpg", "3"), "last seed"),
+        (("ear_dpg", "0", "1"), "unknown setting 'ear_dpg'"),
+    ],
+)
+def test_train_sh_rejects_bad_seeds_and_settings_before_training(tmp_path, args, message):
+    """A mistyped job line fails at once, naming what is wrong, and writes nothing."""
+    script = ROOT / "docs" / "results" / "hopper-v4-v2" / "train.sh"
+    env = {**os.environ, "OUT": str(tmp_path / "out")}
+    proc = subprocess.run(["bash", str(script), *args], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode != 0 and message in proc.stderr
+    assert not (tmp_path / "out").exists()

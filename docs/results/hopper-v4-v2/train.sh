@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Hopper-v4 study, second edition (issue 16): one seed-stacked training job of one algorithm setting.
 #   bash docs/results/hopper-v4-v2/train.sh <setting> <first-seed> <last-seed>
+#   bash docs/results/hopper-v4-v2/train.sh <setting> <seed>,<seed>,...   # any seeds, e.g. 3,7
 #   e.g. bash docs/results/hopper-v4-v2/train.sh ddpg 0 7      # 8 seeds in one process, ~2 h on a free core
 #        bash docs/results/hopper-v4-v2/train.sh ear_ddpg 0 2  # EAR/AR: at most 4 seeds per job (DESIGN.md)
 # Seed s of <setting> lands in $OUT/<group>/<setting>/seed-<s>/, exactly as a single run with seed=s would;
@@ -19,10 +20,18 @@ OUT="${OUT:-/tmp/hopper-v4-v2}"   # outside the checkout: outputs/ is laid anew 
 read -r -a TRAIN_ARGS <<< "${TRAIN_OVERRIDES:-}"   # extra Hydra overrides (the tests shrink the budget)
 export WANDB_MODE="${WANDB_MODE:-disabled}"
 setting="${1:?setting: one of the case names below}"
-first="${2:?first seed}"
-last="${3:?last seed}"
-if (( first > last )); then echo "first seed $first is after last seed $last" >&2; exit 2; fi
-seeds="[$(seq -s, "$first" "$last")]"
+first="${2:?first seed, or a comma-separated seed list}"
+if [[ "$first" == *,* ]]; then
+  if [[ $# -ne 2 || ! "$first" =~ ^[0-9]+(,[0-9]+)+$ ]]; then
+    echo "bad seed list '${*:2}': give integers joined by commas and no last seed, e.g. $0 $setting 3,7" >&2
+    exit 2
+  fi
+  seeds="[$first]"   # a list: the seeds left over when a job of a range was lost (seed-vectorised alike)
+else
+  last="${3:?last seed (or give one comma-separated seed list instead of first and last)}"
+  if (( first > last )); then echo "first seed $first is after last seed $last" >&2; exit 2; fi
+  seeds="[$(seq -s, "$first" "$last")]"
+fi
 
 COMMON=(env=Hopper-v4 alpha=0.1 train.total_frames=500000 train.eval_every=50000 train.eval_episodes=5
         train.checkpoint_every=100000 logger=csv threads=1 "seeds=$seeds")
