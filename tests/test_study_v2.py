@@ -207,3 +207,22 @@ def test_train_sh_rejects_bad_seeds_and_settings_before_training(tmp_path, args,
     proc = subprocess.run(["bash", str(script), *args], env=env, capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0 and message in proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_training_cost_names_its_two_tables_apart_when_one_machine_was_measured():
+    """The runs' own table and the one-machine benchmark sit under one heading, each named first."""
+    from torchrl_robust.evaluation.analysis import analyse_study
+    from torchrl_robust.evaluation.render import render_markdown
+    from torchrl_robust.evaluation.study import load_training
+
+    record = ROOT / "docs/results/hopper-v4-v2/record"
+    training = load_training(record / "train")
+    bench = json.loads((record / "cost_same_vm.json").read_text())
+    md = render_markdown(analyse_study(training, [], cost_benchmark=bench), "$training_cost")
+    assert "\n## Training cost\n\n**From the study's own runs**" in md
+    own, one_machine = md.index("| DDPG | 8 |"), md.index("**On one machine**")
+    assert own < one_machine and "The runs above" in md[one_machine:]
+    # without a one-machine measurement the section keeps the heading the first edition was published with
+    alone = render_markdown(analyse_study(training, []), "$training_cost")
+    assert "\n## Training cost (Table-1 style, from the study's own runs)\n\n|" in alone
+    assert "On one machine" not in alone

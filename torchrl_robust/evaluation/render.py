@@ -167,7 +167,12 @@ def _training_cost(a: StudyAnalysis) -> str:
             "by S. Larger S amortises more, so a ratio compares the cost per seed only between labels "
             "trained at the same S."
         )
-    return _section("Training cost (Table-1 style, from the study's own runs)", *blocks, *_same_vm_cost(a))
+    same_vm = _same_vm_cost(a)
+    if not same_vm:  # the heading a report without a one-machine measurement (the first edition) has
+        return _section("Training cost (Table-1 style, from the study's own runs)", *blocks)
+    # two tables of different standing: say which is which before either
+    own = "**From the study's own runs** (Table-1 style: each run's training time, in its own session)."
+    return _section("Training cost", own, *blocks, *same_vm)
 
 
 def _runs(a: StudyAnalysis) -> str:
