@@ -84,7 +84,7 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
 
 
 def test_training_cost_of_seed_stacked_runs_counts_each_job_once_and_shows_s():
-    """The committed record: DDPG trained as one S = 8 job, EAR-DDPG as S = 3 jobs."""
+    """The committed record: DDPG trained as one S = 8 job, EAR-DDPG as two S = 3 jobs and one S = 2."""
     from torchrl_robust.evaluation.analysis import analyse_study
     from torchrl_robust.evaluation.render import render_markdown
     from torchrl_robust.evaluation.study import load_training, stack_size
@@ -92,7 +92,7 @@ def test_training_cost_of_seed_stacked_runs_counts_each_job_once_and_shows_s():
     training = load_training(ROOT / "docs/results/hopper-v4-v2/record/train")
     by_label = {lb: [r for r in training if r["label"] == lb] for lb in ("DDPG", "EAR-DDPG")}
     sizes = {lb: {stack_size(r) for r in runs} for lb, runs in by_label.items()}
-    assert sizes == {"DDPG": {8}, "EAR-DDPG": {3}}
+    assert sizes == {"DDPG": {8}, "EAR-DDPG": {2, 3}}
     timing = analyse_study(training, []).timing
     for lb, runs in by_label.items():
         # the seeds of one job share its time (later seed groups of a setting reuse its job folder)
