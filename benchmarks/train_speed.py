@@ -18,7 +18,7 @@ too: ``floor@64-64``), ``ear@64-64/s8`` is EAR-DDPG with 8 seeds stacked in one 
 and ``gain`` is that over the single-seed case of the same algorithm and size. ``--suite seeds``
 times the throughput table of ``benchmarks/README.md`` (64-64 single, floor, S = 1, 4, 8; and
 400-300 single and floor); ``--suite study_jobs`` every training setting of the Hopper-v4 study
-(``docs/results/hopper-v4-v2/train.sh``, 64-64) at S = 1, 2 and 4, for sizing its jobs.
+(``docs/results/hopper-v4/train.sh``, 64-64) at S = 1, 2 and 4, for sizing its jobs.
 
 ``--compile default|reduce-overhead`` adds a compiled twin of every case (``<case>+compiled``:
 the trainer's ``compile=<mode>``, ``torch.compile`` of the hand-written update for the
@@ -61,7 +61,7 @@ CASES = {
     "ar_td3_1": ["algo=ar_td3", "algo.update_ratio=1", "algo.schedule=extra"],
     "ear_td3": ["algo=ear_td3", "algo.search=exhaustive"],
 }
-# the cases of the Hopper-v4 study's training settings (docs/results/hopper-v4-v2/train.sh: ddpg,
+# the cases of the Hopper-v4 study's training settings (docs/results/hopper-v4/train.sh: ddpg,
 # ar_ddpg_10, ar_ddpg_1, ear_ddpg, td3, ar_td3_1, ear_td3, in that order)
 STUDY_CASES = ("ddpg", "ar_10_extra", "ar_1_extra", "ear", "td3", "ar_td3_1", "ear_td3")
 
@@ -72,7 +72,7 @@ SUITES = {
         "ear@64-64", "ear@64-64/s1", "ear@64-64/s4", "ear@64-64/s8", "ddpg", "floor",
     ],
     # what a study job of each setting costs at S = 1, 2, 4 seeds per job, beside ddpg@64-64/s1 (the
-    # 30-second probe DESIGN.md sizes a session's jobs with): the planning table of hopper-v4-v2; no
+    # 30-second probe DESIGN.md sizes a session's jobs with): the planning table of the study's DESIGN.md; no
     # unstacked case, as the study's jobs are all stacked (the gain column stays empty)
     "study_jobs": [f"{case}@64-64/s{s}" for case in STUDY_CASES for s in (1, 2, 4)],
 }  # fmt: skip

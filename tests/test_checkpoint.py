@@ -28,7 +28,7 @@ from torchrl_robust.trainers.checkpoint import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-RECORD = ROOT / "docs" / "results" / "hopper-v4" / "record" / "train"
+RECORD = ROOT / "docs" / "results" / "hopper-v4-v1" / "record" / "train"
 
 
 def _buffer(capacity=1000, rows=100, start=0):

@@ -25,7 +25,7 @@ from torchrl_robust.evaluation.stats import compare_across_seeds
 from torchrl_robust.evaluation.study import load_episodes
 
 ROOT = Path(__file__).resolve().parents[1]
-STUDY = Path("docs") / "results" / "hopper-v4"
+STUDY = Path("docs") / "results" / "hopper-v4-v1"  # the first edition
 TINY = [*tiny_run(), "logger=csv", "hydra/launcher=local"]
 
 
@@ -61,8 +61,8 @@ def _listing(root: Path) -> dict[str, int]:
 
 
 def test_reproduce_script_evaluates_finished_runs_once_and_reports(study, tmp_path):
-    """docs/results/hopper-v4/reproduce.sh's eval and report stages on the tiny sweep, run twice."""
-    script = ROOT / "docs" / "results" / "hopper-v4" / "reproduce.sh"
+    """docs/results/hopper-v4-v1/reproduce.sh's eval and report stages on the tiny sweep, run twice."""
+    script = ROOT / STUDY / "reproduce.sh"
     env = {
         **os.environ,
         "WANDB_MODE": "disabled",
@@ -338,7 +338,7 @@ def test_report_refuses_to_write_into_its_inputs(tmp_path):
 
 
 def test_committed_study_report_is_what_its_record_gives(tmp_path, monkeypatch):
-    """docs/results/hopper-v4/results.{md,json} are the report of the record next to them, in its template."""
+    """The first edition's results.{md,json} are the report of the record next to them, in its template."""
     monkeypatch.chdir(ROOT)  # the committed results.json names the record by its relative path
     record = STUDY / "record"
     payload = write_report(

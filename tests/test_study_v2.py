@@ -1,4 +1,4 @@
-"""The second edition's scripts (docs/results/hopper-v4-v2) end to end on tiny runs.
+"""The second edition's scripts (docs/results/hopper-v4) end to end on tiny runs.
 
 In its own file so that the suite's xdist workers (``--dist loadfile``) run it beside test_report.py.
 """
@@ -19,8 +19,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.mark.slow
 def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
-    """hopper-v4-v2: train.sh jobs and a judge, their record, reproduce.sh eval, record, report."""
-    v2 = ROOT / "docs" / "results" / "hopper-v4-v2"
+    """The second edition: train.sh jobs and a judge, their record, reproduce.sh eval, record, report."""
+    v2 = ROOT / "docs" / "results" / "hopper-v4"
     env = {
         **os.environ,
         "WANDB_MODE": "disabled",
@@ -89,7 +89,7 @@ def test_training_cost_of_seed_stacked_runs_counts_each_job_once_and_shows_s():
     from torchrl_robust.evaluation.render import render_markdown
     from torchrl_robust.evaluation.study import load_training, stack_size
 
-    training = load_training(ROOT / "docs/results/hopper-v4-v2/record/train")
+    training = load_training(ROOT / "docs/results/hopper-v4/record/train")
     by_label = {lb: [r for r in training if r["label"] == lb] for lb in ("DDPG", "EAR-DDPG")}
     sizes = {lb: {stack_size(r) for r in runs} for lb, runs in by_label.items()}
     assert sizes == {"DDPG": {8}, "EAR-DDPG": {2, 3}}
@@ -110,7 +110,7 @@ def _choose_judges():
     import importlib.util
 
     spec = importlib.util.spec_from_file_location(
-        "choose_judges", ROOT / "docs/results/hopper-v4-v2/choose_judges.py"
+        "choose_judges", ROOT / "docs/results/hopper-v4/choose_judges.py"
     )
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -145,7 +145,7 @@ def test_judge_choice_follows_the_rule_fixed_in_design(tmp_path, ddpg_ratio, td3
     }
     assert chosen == want
     printed = subprocess.run(
-        [sys.executable, ROOT / "docs/results/hopper-v4-v2/choose_judges.py", tmp_path],
+        [sys.executable, ROOT / "docs/results/hopper-v4/choose_judges.py", tmp_path],
         capture_output=True, text=True, check=True,
     )  # fmt: skip
     assert printed.stdout.split() == [str(want[f]) if want[f] else "-" for f in ("ddpg", "td3")]
@@ -158,7 +158,7 @@ def test_runs_table_of_the_record_shows_each_runs_gait_and_judge_checks():
     from torchrl_robust.evaluation.render import render_markdown
     from torchrl_robust.evaluation.study import load_episodes, load_training
 
-    record = ROOT / "docs/results/hopper-v4-v2/record"
+    record = ROOT / "docs/results/hopper-v4/record"
     training = load_training(record / "train")
     actions = load_episodes(record / "action_perturbation")
     analysis = analyse_study(training, [], actions)
@@ -202,7 +202,7 @@ def test_runs_table_of_the_record_shows_each_runs_gait_and_judge_checks():
 )
 def test_train_sh_rejects_bad_seeds_and_settings_before_training(tmp_path, args, message):
     """A mistyped job line fails at once, naming what is wrong, and writes nothing."""
-    script = ROOT / "docs" / "results" / "hopper-v4-v2" / "train.sh"
+    script = ROOT / "docs" / "results" / "hopper-v4" / "train.sh"
     env = {**os.environ, "OUT": str(tmp_path / "out")}
     proc = subprocess.run(["bash", str(script), *args], env=env, capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0 and message in proc.stderr
@@ -215,7 +215,7 @@ def test_training_cost_names_its_two_tables_apart_when_one_machine_was_measured(
     from torchrl_robust.evaluation.render import render_markdown
     from torchrl_robust.evaluation.study import load_training
 
-    record = ROOT / "docs/results/hopper-v4-v2/record"
+    record = ROOT / "docs/results/hopper-v4/record"
     training = load_training(record / "train")
     bench = json.loads((record / "cost_same_vm.json").read_text())
     md = render_markdown(analyse_study(training, [], cost_benchmark=bench), "$training_cost")
@@ -226,3 +226,27 @@ def test_training_cost_names_its_two_tables_apart_when_one_machine_was_measured(
     alone = render_markdown(analyse_study(training, []), "$training_cost")
     assert "\n## Training cost (Table-1 style, from the study's own runs)\n\n|" in alone
     assert "On one machine" not in alone
+
+
+def test_committed_second_edition_report_is_what_its_record_gives(tmp_path):
+    """The committed results.{md,json} and summaries are `reproduce.sh report` of the record beside them."""
+    study = ROOT / "docs" / "results" / "hopper-v4"
+    env = {
+        **os.environ,
+        "WANDB_MODE": "disabled",
+        "PATH": f"{Path(sys.executable).parent}:{os.environ['PATH']}",
+        "REPORT": str(tmp_path),
+        "REPORT_PLOTS": "0",  # the figures are not compared; the tables and the JSON are
+    }
+    proc = subprocess.run(
+        ["bash", str(study / "reproduce.sh"), "report"], env=env, capture_output=True, text=True, timeout=900
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert not list(tmp_path.glob("*.png"))
+    assert (tmp_path / "results.md").read_text() == (study / "results.md").read_text()
+    committed = json.loads((study / "results.json").read_text())
+    fresh = json.loads((tmp_path / "results.json").read_text())
+    assert fresh["plots"] == [] and committed["plots"]  # the committed report has its figures
+    assert {**fresh, "plots": committed["plots"]} == committed
+    for name in ("summary_training.csv", "summary_mass_friction.csv", "summary_action_perturbation.csv"):
+        assert (tmp_path / name).read_text() == (study / name).read_text(), name

@@ -1,5 +1,5 @@
 # @package _global_
-# The Hopper-v4 study of docs/results/hopper-v4/ (issue 7): 4 algorithms × 3 seeds at α = 0.1.
+# The Hopper-v4 study's first edition, docs/results/hopper-v4-v1/ (issue 7): 4 algorithms × 3 seeds at α = 0.1.
 #   python run.py +sweep=hopper_study hydra/launcher=local logger=csv
 # Rerunning the same command resumes every unfinished run from its last checkpoint and skips
 # finished ones (the sweep folder is fixed, not timestamped, for that reason).

@@ -193,6 +193,12 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         help="a benchmarks/train_speed.py --out JSON: the algorithms' cost ratios on one machine",
     )
+    parser.add_argument(
+        "--no-plots",
+        dest="plots",
+        action="store_false",
+        help="write the tables only (results.md, results.json, summaries): no matplotlib needed",
+    )
     args = parser.parse_args(argv)
     for name in ("train", "grid", "actions"):
         path = getattr(args, name)
@@ -213,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
         template=args.template,
         comparisons=comparisons,
         cost_benchmark=args.cost_benchmark,
+        plots=args.plots,
     )
     print(f"[torchrl_robust] report -> {args.out / 'results.md'} ({len(payload['scores'])} runs scored)")
     return 0

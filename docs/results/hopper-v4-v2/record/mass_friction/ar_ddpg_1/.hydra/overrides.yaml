@@ -1,3 +1,0 @@
-- +sweep=mass_friction
-- grid.workers=1
-- checkpoint=docs/results/hopper-v4-v2/record/train/ar_ddpg_1/
