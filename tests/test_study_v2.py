@@ -58,6 +58,8 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
     shutil.rmtree(tmp_path / "eval")
     again = bash(v2 / "reproduce.sh", "eval")
     assert again.count("already evaluated (resume)") == 2 * 2 and "evaluated in" not in again
+    only = bash(v2 / "reproduce.sh", "eval", "ear_ddpg")  # a session's new setting alone
+    assert only.count("already evaluated (resume)") == 2 and "mass_friction/ddpg/" not in only
     bash(v2 / "reproduce.sh", "record")  # and recording that again keeps every recorded file
     assert sorted(p.name for p in (record / "mass_friction" / "ear_ddpg").iterdir()) == [
         ".hydra",
@@ -207,6 +209,26 @@ def test_train_sh_rejects_bad_seeds_and_settings_before_training(tmp_path, args,
     proc = subprocess.run(["bash", str(script), *args], env=env, capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0 and message in proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("eval", "ear_dpg"), "setting 'ear_dpg' has no recorded runs in"),
+        (("eval", "ddpg", "td3_author"), "setting 'td3_author' has no recorded runs in"),
+        (("report", "ddpg"), "settings (ddpg) are for the eval stage only, not 'report'"),
+    ],
+)
+def test_reproduce_sh_rejects_settings_it_cannot_evaluate_before_any_work(tmp_path, args, message):
+    """`reproduce.sh eval <setting>...` names a mistyped or unrecorded setting, and evaluates nothing."""
+    script = ROOT / "docs" / "results" / "hopper-v4" / "reproduce.sh"
+    env = {**os.environ, "EVAL": str(tmp_path / "eval"), "REPORT": str(tmp_path / "report")}
+    proc = subprocess.run(["bash", str(script), *args], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and message in proc.stderr
+    if args[0] == "eval":  # and lists the settings that can be evaluated
+        listed = set(proc.stderr.split("recorded: ")[1].split())
+        assert listed == {p.name for p in (script.parent / "record" / "train").iterdir() if p.is_dir()}
+    assert not list(tmp_path.iterdir())
 
 
 def test_training_cost_names_its_two_tables_apart_when_one_machine_was_measured():

@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
 # Hopper-v4 study, second edition: evaluation of the recorded runs, its record, the report.
 #   bash docs/results/hopper-v4/reproduce.sh [eval|record|report|all|cost]
+#   bash docs/results/hopper-v4/reproduce.sh eval <setting>...   # only these recorded settings, e.g. the
+#        ones a session just trained: each job of an evaluated setting still starts Python, Hydra and its
+#        sweep summary (minutes on busy cores) only to find its runs done
 # Training is train.sh (one seed-stacked job per setting and seed group, recorded as it ends: DESIGN.md).
 # Everything here reads the record in git, so it runs on a fresh clone. Every evaluation job resumes: rerun
 # the same command after an interruption (a job whose grid.json answers the same grid is skipped, and one
@@ -21,6 +24,15 @@ read -r -a EVAL_ARGS <<< "${EVAL_OVERRIDES:-}"   # extra Hydra overrides (the te
 export WANDB_MODE="${WANDB_MODE:-disabled}"
 stage="${1:-all}"
 case "$stage" in eval|record|report|all|cost) ;; *) echo "unknown stage '$stage': eval, record, report, all or cost" >&2; exit 2 ;; esac
+only=("${@:2}")   # eval: the settings to evaluate (default: every recorded one)
+if (( ${#only[@]} )); then
+  [[ $stage == eval ]] || { echo "settings (${only[*]}) are for the eval stage only, not '$stage'" >&2; exit 2; }
+  recorded_settings=$(for d in "$RECORD"/train/*/ "$RECORD"/author/train/*/; do if [[ -d $d ]]; then basename "$d"; fi; done)
+  for s in "${only[@]}"; do
+    grep -qx -- "$s" <<< "$recorded_settings" || {
+      echo "setting '$s' has no recorded runs in $RECORD; recorded: $(echo $recorded_settings)" >&2; exit 2; }
+  done
+fi
 # the action axis: Tessler's random actions, the NR mix with a random adversary, and the worst vertex searched
 # with the run's own critic (vertex) and with its family's fixed judge critic (judge_vertex)
 ACTIONS='[none,"random_action:0.1","random_action:0.2","random_action:0.3","nr_random:0.1","nr_random:0.2","vertex:0.05","vertex:0.1","vertex:0.2","judge_vertex:0.05","judge_vertex:0.1","judge_vertex:0.2"]'
@@ -50,6 +62,7 @@ if [[ $stage == eval || $stage == all ]]; then
     for dir in "$RECORD/$group"/*/; do
       [[ -d $dir ]] || continue
       setting=$(basename "$dir")
+      if (( ${#only[@]} )) && ! printf '%s\n' "${only[@]}" | grep -qx -- "$setting"; then continue; fi
       judge=$(judge_of "$setting")
       out="$EVAL/${group%/train}"
       recorded="$RECORD/${group%train}"   # $RECORD/ or $RECORD/author/
