@@ -13,6 +13,7 @@ import json
 import os
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import pytest
@@ -118,6 +119,18 @@ def test_stacked_update_equals_single_updates(algo, tmp_path, generator):
         for mine, theirs in ((agent.actor, single.agent.actor), (agent.critic, single.agent.critic)):
             for (k, a), b in zip(mine.state_dict().items(), theirs.state_dict().values(), strict=True):
                 assert torch.allclose(a, b, atol=1e-5, rtol=0), k
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "ar_td3"])
+def test_building_a_stack_reads_no_target_parameters_before_its_updater(algo, tmp_path, monkeypatch):
+    # TorchRL warns "No target network updater has been associated" on a read of a loss's
+    # target_*_params before a SoftUpdate holds them; every study job logged it at start-up,
+    # though the updater is attached a line later. The slicer must read the loss's modules directly.
+    monkeypatch.setattr("torchrl._utils.RL_WARNINGS", True)  # conftest silences TorchRL's warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        SeedStackTrainer(_cfg(algo), tmp_path / "job")
+    assert not [w for w in caught if "No target network updater" in str(w.message)]
 
 
 def test_stacked_mlp_and_ensemble_equal_their_members(generator):

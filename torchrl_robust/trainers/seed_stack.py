@@ -132,7 +132,9 @@ class _SeedSlicer:
         """The seed dimension of every entry of ``loss.state_dict()`` (``None``: shared)."""
         dims: dict[str, int | None] = {}
         for key in loss.state_dict():
-            owner = getattr(loss, key.split(".", 1)[0], None)
+            # _modules, not getattr: TorchRL's LossModule.__getattr__ warns on a read of target_*_params
+            # before a target updater holds them, and this runs before the trainer attaches one
+            owner = loss._modules.get(key.split(".", 1)[0])
             batch = owner.batch_dims if isinstance(owner, TensorDictParams) else 0
             dims[key] = batch if ".layers." in key else None
         return dims
