@@ -424,6 +424,11 @@ def test_planned_comparisons_are_holm_corrected_with_effect_sizes_and_power():
     assert "without runs on both sides yet (in the family as p = 1): A − D." in render_markdown(
         partial, "$comparisons"
     )
+    # a study part way through, no pair with runs on both sides yet (one arm trained): named, not dropped
+    waiting = analyse_study([], episodes, actions, comparisons=[("A", "D"), ("E", "B")], reps=50)
+    assert waiting.comparisons == []
+    md = render_markdown(waiting, "$comparisons")
+    assert "Planned, without runs on both sides yet: A − D, E − B." in md
     parser = __import__("argparse").ArgumentParser()
     assert _pair(parser, "EAR-DDPG:AR-DDPG (1:1)") == ("EAR-DDPG", "AR-DDPG (1:1)")
     assert _pair(parser, "AR-DDPG (1:1):DDPG") == ("AR-DDPG (1:1)", "DDPG")

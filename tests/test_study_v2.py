@@ -44,6 +44,7 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
         ("ear_ddpg", "0,1"),  # a seed list, as for the seeds left over from a lost job
         ("judge_ddpg", 100, 100),
         ("judge_td3", 100, 100),
+        ("ar_ddpg_1_author", 0, 0),  # the paper's own settings: their own group, recorded and reported apart
     ):
         bash(v2 / "train.sh", *seeds)
     record = tmp_path / "record"
@@ -51,13 +52,15 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
     assert record_sweep(tmp_path / "out" / "train", record / "train", training=True) == [
         "ddpg/seed-0", "ddpg/seed-1", "ear_ddpg/seed-0", "ear_ddpg/seed-1"]  # fmt: skip
     record_sweep(tmp_path / "out" / "judges", record / "judges" / "train", training=True)
+    assert record_sweep(tmp_path / "out" / "train-author", record / "author" / "train", training=True) == [
+        "ar_ddpg_1_author/seed-0"]  # fmt: skip
     assert sorted(p.name for p in (record / "train" / "ear_ddpg").glob("seed-*")) == ["seed-0", "seed-1"]
     for stage in ("eval", "record", "report"):
         bash(v2 / "reproduce.sh", stage)
     # a later session, whose $EVAL is gone: every job starts from its recorded grid.json, nothing is redone
     shutil.rmtree(tmp_path / "eval")
     again = bash(v2 / "reproduce.sh", "eval")
-    assert again.count("already evaluated (resume)") == 2 * 2 and "evaluated in" not in again
+    assert again.count("already evaluated (resume)") == 3 * 2 and "evaluated in" not in again
     only = bash(v2 / "reproduce.sh", "eval", "ear_ddpg")  # a session's new setting alone
     assert only.count("already evaluated (resume)") == 2 and "mass_friction/ddpg/" not in only
     bash(v2 / "reproduce.sh", "record")  # and recording that again keeps every recorded file
@@ -83,6 +86,12 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
         "judge_attacked",
     ):
         assert heading in md, heading
+    # the author group: evaluated with the DDPG family's judge, recorded under record/author/, its own report
+    assert sorted(p.name for p in (record / "author" / "mass_friction").iterdir()) == ["ar_ddpg_1_author"]
+    author = json.loads((tmp_path / "report" / "author" / "results.json").read_text())
+    assert [c["judge"] for c in author["run_checks"].values()] == [judge]
+    assert author["comparisons"] == [] and list(author["per_algorithm"]) == ["AR-DDPG (1:1)"]
+    assert "EAR-DDPG − AR-DDPG (1:1)" in (tmp_path / "report" / "author" / "results.md").read_text()
 
 
 def test_training_cost_of_seed_stacked_runs_counts_each_job_once_and_shows_s():

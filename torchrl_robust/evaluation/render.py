@@ -301,8 +301,12 @@ def _detectable(value: float) -> str:
 
 
 def _comparisons(a: StudyAnalysis) -> str:
+    heading = "Planned comparisons across training seeds, Holm-corrected"
+    done = {(c["first"], c["second"]) for c in a.comparisons}
+    missing = ", ".join(f"{x} − {y}" for x, y in a.pairs if (x, y) not in done)
     if not a.comparisons:
-        return ""
+        # a study part way through (one side of every pair trained): say what it waits for
+        return _section(heading, f"Planned, without runs on both sides yet: {missing}.") if missing else ""
     rows = []
     for c in a.comparisons:
         g = "–" if c["g"] != c["g"] else f"{c['g']:+.2f}"
@@ -317,11 +321,9 @@ def _comparisons(a: StudyAnalysis) -> str:
         )  # fmt: skip
     header = ["", "score", "runs", "difference [bootstrap 95% CI]", "Hedges' g [95% CI]", "permutation p",
               "Holm p", "verdict (Holm)", "detectable, 80% power (p ≤ 0.05 / Holm strictest)"]  # fmt: skip
-    done = {(c["first"], c["second"]) for c in a.comparisons}
-    missing = ", ".join(f"{x} − {y}" for x, y in a.pairs if (x, y) not in done)
     note = f" Planned, without runs on both sides yet (in the family as p = 1): {missing}." if missing else ""
     return _section(
-        "Planned comparisons across training seeds, Holm-corrected",
+        heading,
         f"The family is the {len(a.pairs)} planned pairs, corrected per score (Holm's step-down): a Holm "
         "p ≤ 0.05 holds the chance of any false claim among one score's pairs at 5%. The last column is "
         "the smallest difference these run counts would detect with 80% power, from the pair's pooled SD "

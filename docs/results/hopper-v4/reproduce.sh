@@ -104,6 +104,7 @@ if [[ $stage == report || $stage == all ]]; then
     --compare "AR-TD3 (1:1):TD3" "${cost[@]}" "${plots[@]}"
   if [[ -d $RECORD/author/mass_friction ]]; then  # the paper's own settings, reported apart (400-300 nets)
     python -m torchrl_robust.evaluation.report --train "$RECORD/author/train" --grid "$RECORD/author/mass_friction" \
-      --actions "$RECORD/author/action_perturbation" --out "$REPORT/author" --compare "EAR-DDPG:AR-DDPG (1:1)" "${plots[@]}"
+      --actions "$RECORD/author/action_perturbation" --out "$REPORT/author" --template "$STUDY/results_author.template.md" \
+      --compare "EAR-DDPG:AR-DDPG (1:1)" "${plots[@]}"
   fi
 fi
