@@ -236,7 +236,8 @@ def test_reproduce_sh_rejects_settings_it_cannot_evaluate_before_any_work(tmp_pa
     assert proc.returncode == 2 and message in proc.stderr
     if args[0] == "eval":  # and lists the settings that can be evaluated
         listed = set(proc.stderr.split("recorded: ")[1].split())
-        assert listed == {p.name for p in (script.parent / "record" / "train").iterdir() if p.is_dir()}
+        groups = (script.parent / "record" / "train", script.parent / "record" / "author" / "train")
+        assert listed == {p.name for g in groups if g.is_dir() for p in g.iterdir() if p.is_dir()}
     assert not list(tmp_path.iterdir())
 
 
@@ -281,3 +282,8 @@ def test_committed_second_edition_report_is_what_its_record_gives(tmp_path):
     assert {**fresh, "plots": committed["plots"]} == committed
     for name in ("summary_training.csv", "summary_mass_friction.csv", "summary_action_perturbation.csv"):
         assert (tmp_path / name).read_text() == (study / name).read_text(), name
+    # the paper's own settings, reported apart from record/author/
+    for name in ("results.md", "summary_training.csv", "summary_mass_friction.csv"):
+        assert (tmp_path / "author" / name).read_text() == (study / "author" / name).read_text(), name
+    author, fresh = (json.loads((d / "author" / "results.json").read_text()) for d in (study, tmp_path))
+    assert {**fresh, "plots": author["plots"]} == author
