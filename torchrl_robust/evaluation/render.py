@@ -349,7 +349,10 @@ def _aggregates(a: StudyAnalysis) -> str:
         "Aggregates over runs × mass × friction cells (rliable, stratified bootstrap)",
         "Each run's score on a cell is its mean return there; IQM is the mean of the middle half of "
         "all run × cell scores, the median rliable's (of the per-cell means); the intervals resample "
-        "runs within each cell. `performance_profiles.png` shows the share of scores above each return.",
+        "runs within each cell (percentile intervals, rliable's default: where one run scores far "
+        "above the others, a cell's resampled mean falls below the cell's mean more often than "
+        "above it, so a median's interval can sit below its point estimate). "
+        "`performance_profiles.png` shows the share of scores above each return.",
         _table(header, rows),
     )
 
