@@ -275,15 +275,12 @@ def test_committed_second_edition_report_is_what_its_record_gives(tmp_path):
     )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
     assert not list(tmp_path.glob("*.png"))
-    assert (tmp_path / "results.md").read_text() == (study / "results.md").read_text()
-    committed = json.loads((study / "results.json").read_text())
-    fresh = json.loads((tmp_path / "results.json").read_text())
-    assert fresh["plots"] == [] and committed["plots"]  # the committed report has its figures
-    assert {**fresh, "plots": committed["plots"]} == committed
-    for name in ("summary_training.csv", "summary_mass_friction.csv", "summary_action_perturbation.csv"):
-        assert (tmp_path / name).read_text() == (study / name).read_text(), name
-    # the paper's own settings, reported apart from record/author/
-    for name in ("results.md", "summary_training.csv", "summary_mass_friction.csv"):
-        assert (tmp_path / "author" / name).read_text() == (study / "author" / name).read_text(), name
-    author, fresh = (json.loads((d / "author" / "results.json").read_text()) for d in (study, tmp_path))
-    assert {**fresh, "plots": author["plots"]} == author
+    summaries = ("summary_training.csv", "summary_mass_friction.csv", "summary_action_perturbation.csv")
+    # the 64-64 study, and the paper's own settings reported apart from record/author/
+    for committed_dir, fresh_dir in ((study, tmp_path), (study / "author", tmp_path / "author")):
+        for name in ("results.md", *summaries):
+            assert (fresh_dir / name).read_text() == (committed_dir / name).read_text(), committed_dir / name
+        committed = json.loads((committed_dir / "results.json").read_text())
+        fresh = json.loads((fresh_dir / "results.json").read_text())
+        assert fresh["plots"] == [] and committed["plots"]  # the committed report has its figures
+        assert {**fresh, "plots": committed["plots"]} == committed
