@@ -1,0 +1,5 @@
+- +sweep=action_perturbation
+- grid.workers=2
+- checkpoint=docs/results/hopper-v4/record/train/ear_td3/
+- grid.perturbations=[none,"random_action:0.1","random_action:0.2","random_action:0.3","nr_random:0.1","nr_random:0.2","vertex:0.05","vertex:0.1","vertex:0.2","judge_vertex:0.05","judge_vertex:0.1","judge_vertex:0.2"]
+- grid.judge=docs/results/hopper-v4/record/judges/train/judge_td3/seed-100

@@ -1,0 +1,3 @@
+- +sweep=mass_friction
+- grid.workers=2
+- checkpoint=docs/results/hopper-v4/record/train/ear_td3/
