@@ -11,6 +11,7 @@ from torchrl_robust.evaluation.stats import (
     detectable_difference,
     holm_adjust,
     performance_profiles,
+    runs_needed,
 )
 
 
@@ -45,6 +46,25 @@ def test_detectable_difference_has_the_requested_power():
         assert power == pytest.approx(0.8, abs=1e-3)
     assert detectable_difference(sd, 16) < detectable_difference(sd, 8)
     assert math.isnan(detectable_difference(sd, 1))
+
+
+def test_runs_needed_is_the_fewest_runs_whose_detectable_difference_reaches_it():
+    """runs_needed inverts detectable_difference: n runs a side detect the difference, n - 1 do not."""
+    for sd, difference, alpha in (
+        (356.0, 200.0, 0.05),
+        (356.0, 200.0, 0.05 / 7),
+        (82.0, 100.0, 0.05),
+        (610.0, 45.0, 0.05),
+    ):
+        n = runs_needed(sd, difference, alpha=alpha)
+        assert detectable_difference(sd, n, alpha=alpha) <= difference
+        assert n == 2 or detectable_difference(sd, n - 1, alpha=alpha) > difference
+    assert runs_needed(10.0, 1000.0) == 2  # a huge effect still needs two runs a side for a t test
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="sd must be"):
+            runs_needed(bad, 100.0)
+        with pytest.raises(ValueError, match="difference must be"):
+            runs_needed(100.0, bad)
 
 
 def test_iqm_intervals_are_rliables_reproducible_and_refuse_nan():

@@ -28,6 +28,7 @@ __all__ = [
     "holm_adjust",
     "mean_ci",
     "performance_profiles",
+    "runs_needed",
     "t_quantile_975",
 ]
 
@@ -186,7 +187,41 @@ def detectable_difference(
         return math.nan
     power_ = _require("statsmodels.stats.power")
     d = power_.TTestIndPower().solve_power(effect_size=None, nobs1=n, alpha=alpha, power=power, ratio=m / n)
-    return float(d) * float(sd)
+    # statsmodels answers a 1-element array, not a scalar, when its fallback root finder ran (large n)
+    return float(np.squeeze(d)) * float(sd)
+
+
+def runs_needed(sd: float, difference: float, *, alpha: float = 0.05, power: float = 0.8) -> int:
+    """The runs per side a two-sided t test needs to detect ``difference`` with ``power``.
+
+    The inverse of :func:`detectable_difference` at equal run counts: it sizes a bigger study
+    from a smaller one's spread.
+
+    ``sd`` is the runs' (pooled) standard deviation, e.g. a comparison's ``pooled_sd`` in the
+    report's ``results.json``; pass ``alpha`` divided by the number of planned pairs for Holm's
+    strictest step. The answer is rounded up to whole runs (at least 2).
+
+    Examples:
+        >>> runs_needed(232.0, 350.0), runs_needed(232.0, 100.0), runs_needed(232.0, 100.0, alpha=0.05 / 7)
+        (8, 86, 137)
+    """
+    if not (sd > 0 and math.isfinite(sd)):
+        raise ValueError(f"sd must be a positive finite standard deviation, got {sd}")
+    if not (difference > 0 and math.isfinite(difference)):
+        raise ValueError(f"difference must be a positive finite return difference, got {difference}")
+
+    # The fewest n whose detectable difference reaches it, by bisection on detectable_difference (it falls
+    # as n grows): statsmodels' own solve for nobs1 returns NaN for effects too large for its root finder.
+    def detects(n: int) -> bool:
+        return detectable_difference(sd, n, alpha=alpha, power=power) <= difference
+
+    low, high = 1, 2  # detects(low) is False by convention (a t test needs two runs a side)
+    while not detects(high):
+        low, high = high, high * 2
+    while high - low > 1:
+        mid = (low + high) // 2
+        low, high = (low, mid) if detects(mid) else (mid, high)
+    return high
 
 
 def _pooled_sd(x: np.ndarray, y: np.ndarray, axis: int = -1) -> np.ndarray:
