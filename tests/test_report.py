@@ -434,6 +434,40 @@ def test_planned_comparisons_are_holm_corrected_with_effect_sizes_and_power():
     assert _pair(parser, "AR-DDPG (1:1):DDPG") == ("AR-DDPG (1:1)", "DDPG")
 
 
+def test_planned_comparisons_size_a_bigger_study_from_their_spread():
+    """--budget-targets: each pair's runs a side for each target, inverse of its detectable difference."""
+    import numpy as np
+
+    from torchrl_robust.evaluation.report import main as report_main
+    from torchrl_robust.evaluation.stats import detectable_difference
+
+    episodes, actions = _study_rows(np.random.default_rng(1), {"A": 1500.0, "B": 1400.0, "C": 1450.0})
+    pairs = [("A", "B"), ("C", "B")]
+    analysis = analyse_study([], episodes, actions, comparisons=pairs, reps=50, budget_targets=[25.0, 100.0])
+    grid = [c for c in analysis.comparisons if c["metric"] == "grid_mean"]
+    for c in grid:
+        small, large = c["runs_needed"]
+        assert (small["difference"], large["difference"]) == (25.0, 100.0)
+        # a smaller difference, or a stricter level, takes more runs
+        assert small["runs"] > large["runs"] >= 2 and small["runs_holm"] >= small["runs"]
+        for t in (small, large):  # the fewest runs that detect it: one fewer would not
+            n, sd = t["runs"], c["pooled_sd"]
+            assert detectable_difference(sd, n) <= t["difference"] < detectable_difference(sd, n - 1)
+            n_holm = t["runs_holm"]
+            assert detectable_difference(sd, n_holm, alpha=0.05 / 2) <= t["difference"]
+            assert detectable_difference(sd, n_holm - 1, alpha=0.05 / 2) > t["difference"]
+    md = render_markdown(analysis, "$comparisons")
+    assert "What a bigger budget buys" in md and "runs a side for 25 (Holm)" in md
+    first = grid[0]["runs_needed"][0]
+    assert f"| {first['runs']} ({first['runs_holm']}) |" in md
+    unsized = analyse_study([], episodes, actions, comparisons=pairs, reps=50)
+    assert "bigger budget" not in render_markdown(unsized, "$comparisons")
+    with pytest.raises(ValueError, match=r"got -5\.0"):
+        analyse_study([], episodes, actions, comparisons=pairs, reps=50, budget_targets=[-5.0])
+    with pytest.raises(SystemExit):  # the CLI refuses it before reading anything
+        report_main(["--train", ".", "--grid", ".", "--out", "x", "--budget-targets", "0"])
+
+
 def test_same_vm_cost_pairs_each_case_with_its_reference_round_by_round():
     """The benchmark's ratio is per round (a slow round cancels), at the same S, beside the runs' own."""
     bench = {"rows": [

@@ -32,6 +32,7 @@ gait at nominal dynamics (:func:`gait_of`).
 
 from __future__ import annotations
 
+import math
 import statistics
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
@@ -50,6 +51,7 @@ from torchrl_robust.evaluation.stats import (
     holm_adjust,
     mean_ci,
     performance_profiles,
+    runs_needed,
 )
 from torchrl_robust.evaluation.study import cell_mean, stack_size
 from torchrl_robust.evaluation.summary import ordered_labels
@@ -342,6 +344,7 @@ def planned_comparisons(
     scores: dict[RunKey, dict[str, float]],
     pairs: Sequence[tuple[str, str]],
     metrics: Sequence[str],
+    targets: Sequence[float] = (),
 ) -> list[dict[str, Any]]:
     """The declared family of across-seed comparisons, per score, with Holm's correction over the family.
 
@@ -358,13 +361,25 @@ def planned_comparisons(
     that rejects nothing (p = 1), so a partial study's corrections are those of the whole
     plan, never laxer.
 
+    ``targets`` sizes a bigger study from this one's spread: for each target difference,
+    ``runs_needed`` holds the runs a side (:func:`~.stats.runs_needed`, 80% power) at
+    p ≤ 0.05 (``runs``) and at Holm's strictest step (``runs_holm``); empty where the
+    pooled SD is not a positive number (one run a side, or identical scores).
+
     Examples:
         >>> scores = {("A", s): {"m": 10.0 + s} for s in range(4)}
         >>> scores |= {("B", s): {"m": float(s)} for s in range(4)}
-        >>> (c,) = planned_comparisons(scores, [("A", "B")], ["m"])
+        >>> (c,) = planned_comparisons(scores, [("A", "B")], ["m"], targets=[5.0])
         >>> c["difference"], round(c["p_holm"], 3), c["significant_holm"], c["family"]
         (10.0, 0.029, True, 1)
+        >>> c["runs_needed"]  # a 5 difference at this spread (pooled SD 1.29)
+        [{'difference': 5.0, 'runs': 3, 'runs_holm': 3}]
     """
+    for t in targets:
+        if not (t > 0 and math.isfinite(t)):
+            raise ValueError(
+                f"a target difference must be a positive finite number, got {t} in {list(targets)}"
+            )
     out: list[dict[str, Any]] = []
     if not pairs:
         return out
@@ -398,6 +413,16 @@ def planned_comparisons(
                 detectable_holm=detectable_difference(sd, n, k, alpha=strictest)
                 if row["min_p"] <= strictest
                 else float("inf"),
+                runs_needed=[
+                    {
+                        "difference": float(t),
+                        "runs": runs_needed(sd, t),
+                        "runs_holm": runs_needed(sd, t, alpha=strictest),
+                    }
+                    for t in targets
+                ]
+                if sd > 0 and math.isfinite(sd)
+                else [],
             )
         out += rows
     return out
@@ -483,6 +508,7 @@ def analyse_study(
     comparisons: Sequence[tuple[str, str]] | None = None,
     reps: int = 5_000,
     cost_benchmark: Mapping[str, Any] | None = None,
+    budget_targets: Sequence[float] = (),
 ) -> StudyAnalysis:
     """Scores every run and compares ``subject`` with each other algorithm, both ways.
 
@@ -498,6 +524,9 @@ def analyse_study(
         cost_benchmark: a ``benchmarks/train_speed.py`` JSON timing the algorithms on one machine
             (:func:`~.cost.same_vm_cost`), for the cost ratio the runs' own timings, from
             machines of different speed, cannot give.
+        budget_targets: differences (in the scores' units) a bigger study should detect:
+            each planned comparison then says how many runs a side that takes
+            (:func:`planned_comparisons`' ``runs_needed``).
 
     A planned pair naming an algorithm without scored runs (not trained or evaluated yet, or
     a typo) gets no row and still counts in its family (:func:`planned_comparisons`); the
@@ -537,7 +566,7 @@ def analyse_study(
         across_seeds=_across_seeds(scores, labels, metrics, subject),
         paired=_paired(episodes, actions, labels, subject),
         pairs=pairs,
-        comparisons=planned_comparisons(scores, pairs, metrics),
+        comparisons=planned_comparisons(scores, pairs, metrics, budget_targets),
         aggregates=aggregates,
         profiles=profiles,
         same_vm_cost=[] if cost_benchmark is None else same_vm_cost(cost_benchmark, reference),

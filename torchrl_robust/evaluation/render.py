@@ -330,7 +330,28 @@ def _comparisons(a: StudyAnalysis) -> str:
         "(two-sided t test); unreachable where the permutation test's smallest possible p at these run "
         f"counts is above the level.{note}",
         _table(header, rows),
+        *_budget(a),
     )
+
+
+def _budget(a: StudyAnalysis) -> list[str]:
+    # what a bigger budget buys: the runs a side each target difference needs at this study's spread
+    sized = [c for c in a.comparisons if c.get("runs_needed")]
+    if not sized:
+        return []
+    targets = [t["difference"] for t in sized[0]["runs_needed"]]
+    header = ["", "score", "pooled SD", *(f"runs a side for {t:.0f} (Holm)" for t in targets)]
+    rows = [
+        [f"{c['first']} − {c['second']}", c["metric"], f"{c['pooled_sd']:.0f}",
+         *(f"{t['runs']} ({t['runs_holm']})" for t in c["runs_needed"])]
+        for c in sized
+    ]  # fmt: skip
+    text = (
+        "What a bigger budget buys: the runs a side each difference needs to be detected with 80% power at "
+        "this study's pooled SD (two-sided t test at p ≤ 0.05; in brackets at Holm's strictest step, "
+        f"p ≤ 0.05 / {len(a.pairs)})."
+    )
+    return [text, _table(header, rows)]
 
 
 def _aggregates(a: StudyAnalysis) -> str:

@@ -9,6 +9,8 @@ only read. ``--compare FIRST:SECOND`` (repeatable) declares the planned family o
 that Holm's correction covers. ``--cost-benchmark <json>`` (a ``benchmarks/train_speed.py --out``
 file) adds the algorithms' cost ratios measured on one machine (:mod:`~torchrl_robust.evaluation.cost`)
 to the training-cost section: runs trained on machines of different speed cannot give them.
+``--budget-targets 100 200 300`` adds, per planned comparison, the runs a side a study needs
+to detect each of those differences, from this study's spread: what a bigger budget buys.
 
 The steps, one module each: read (:mod:`~torchrl_robust.evaluation.study`), statistics
 (:mod:`~torchrl_robust.evaluation.analysis`, with the SciPy, statsmodels and rliable calls of
@@ -22,8 +24,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections import defaultdict
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -94,6 +98,7 @@ def write_report(
     plots: bool = True,
     comparisons: list[tuple[str, str]] | None = None,
     cost_benchmark: str | Path | None = None,
+    budget_targets: Sequence[float] = (),
 ) -> dict[str, Any]:
     """Writes ``results.md``, ``results.json``, the summaries and plots to ``out_dir``; returns the JSON.
 
@@ -111,6 +116,8 @@ def write_report(
             (:func:`~.analysis.analyse_study`; default: ``subject`` against each other algorithm).
         cost_benchmark: a ``benchmarks/train_speed.py --out`` JSON timing the algorithms on one
             machine (:func:`~.cost.same_vm_cost`), shown beside the runs' own training cost.
+        budget_targets: differences a bigger study should detect; each planned comparison
+            gets the runs a side that takes (:func:`~.analysis.planned_comparisons`).
     """
     out = Path(out_dir)
     sweeps = {"training": train_dir, "mass_friction": grid_dir, "action_perturbation": actions_dir}
@@ -140,6 +147,7 @@ def write_report(
         reference=reference,
         comparisons=comparisons,
         cost_benchmark=benchmark,
+        budget_targets=budget_targets,
     )
     markdown = render_markdown(analysis, template_text)
 
@@ -194,6 +202,15 @@ def main(argv: list[str] | None = None) -> int:
         help="a benchmarks/train_speed.py --out JSON: the algorithms' cost ratios on one machine",
     )
     parser.add_argument(
+        "--budget-targets",
+        type=float,
+        nargs="+",
+        default=[],
+        metavar="DIFFERENCE",
+        help="differences a bigger study should detect, e.g. 100 200 300: each planned comparison gets the "
+        "runs a side that takes (80%% power, p <= 0.05 and Holm's strictest step)",
+    )
+    parser.add_argument(
         "--no-plots",
         dest="plots",
         action="store_false",
@@ -209,6 +226,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.template is not None and not args.template.is_file():
         parser.error(f"--template {args.template} is not a file")
     comparisons = None if args.compare is None else [_pair(parser, c) for c in args.compare]
+    bad = [t for t in args.budget_targets if not (t > 0 and math.isfinite(t))]
+    if bad:
+        parser.error(f"--budget-targets {bad}: each target is a positive return difference, e.g. 200")
     payload = write_report(
         args.train,
         args.grid,
@@ -219,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
         template=args.template,
         comparisons=comparisons,
         cost_benchmark=args.cost_benchmark,
+        budget_targets=args.budget_targets,
         plots=args.plots,
     )
     print(f"[torchrl_robust] report -> {args.out / 'results.md'} ({len(payload['scores'])} runs scored)")

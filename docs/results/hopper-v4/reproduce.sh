@@ -96,12 +96,12 @@ fi
 if [[ $stage == report || $stage == all ]]; then
   cost=()
   [[ -f $RECORD/cost_same_vm.json ]] && cost=(--cost-benchmark "$RECORD/cost_same_vm.json")
-  # the planned family (DESIGN.md), Holm-corrected per score
+  # the planned family (DESIGN.md), Holm-corrected per score; the budget targets size a bigger study
   python -m torchrl_robust.evaluation.report --train "$RECORD/train" --grid "$RECORD/mass_friction" \
     --actions "$RECORD/action_perturbation" --out "$REPORT" --template "$STUDY/results.template.md" \
     --compare "EAR-DDPG:AR-DDPG (1:1)" --compare "EAR-DDPG:AR-DDPG (10:1)" --compare "EAR-DDPG:DDPG" \
     --compare "AR-DDPG (1:1):DDPG" --compare "EAR-TD3:AR-TD3 (1:1)" --compare "EAR-TD3:TD3" \
-    --compare "AR-TD3 (1:1):TD3" "${cost[@]}" "${plots[@]}"
+    --compare "AR-TD3 (1:1):TD3" --budget-targets 100 200 300 "${cost[@]}" "${plots[@]}"
   if [[ -d $RECORD/author/mass_friction ]]; then  # the paper's own settings, reported apart (400-300 nets)
     python -m torchrl_robust.evaluation.report --train "$RECORD/author/train" --grid "$RECORD/author/mass_friction" \
       --actions "$RECORD/author/action_perturbation" --out "$REPORT/author" --template "$STUDY/results_author.template.md" \
