@@ -439,31 +439,40 @@ def test_planned_comparisons_size_a_bigger_study_from_their_spread():
     import numpy as np
 
     from torchrl_robust.evaluation.report import main as report_main
-    from torchrl_robust.evaluation.stats import detectable_difference
+    from torchrl_robust.evaluation.stats import detectable_difference, permutation_min_runs
 
     episodes, actions = _study_rows(np.random.default_rng(1), {"A": 1500.0, "B": 1400.0, "C": 1450.0})
-    pairs = [("A", "B"), ("C", "B")]
-    analysis = analyse_study([], episodes, actions, comparisons=pairs, reps=50, budget_targets=[25.0, 100.0])
-    grid = [c for c in analysis.comparisons if c["metric"] == "grid_mean"]
-    for c in grid:
-        small, large = c["runs_needed"]
-        assert (small["difference"], large["difference"]) == (25.0, 100.0)
-        # a smaller difference, or a stricter level, takes more runs
-        assert small["runs"] > large["runs"] >= 2 and small["runs_holm"] >= small["runs"]
-        for t in (small, large):  # the fewest runs that detect it: one fewer would not
-            n, sd = t["runs"], c["pooled_sd"]
-            assert detectable_difference(sd, n) <= t["difference"] < detectable_difference(sd, n - 1)
-            n_holm = t["runs_holm"]
-            assert detectable_difference(sd, n_holm, alpha=0.05 / 2) <= t["difference"]
-            assert detectable_difference(sd, n_holm - 1, alpha=0.05 / 2) > t["difference"]
+    # C keeps one run: no spread to size from; A - Z has no runs yet and still counts in Holm's family of 3
+    episodes, actions = (
+        [r for r in rows if r["label"] != "C" or r["seed"] == 0] for rows in (episodes, actions)
+    )
+    pairs = [("A", "B"), ("C", "B"), ("A", "Z")]
+    targets = (t for t in (25.0, 100.0, 5000.0))  # a generator is read once, checked and used alike
+    analysis = analyse_study([], episodes, actions, comparisons=pairs, reps=50, budget_targets=targets)
+    grid = {(c["first"], c["second"]): c for c in analysis.comparisons if c["metric"] == "grid_mean"}
+    assert grid[("C", "B")]["runs_needed"] == []
+    small, large, huge = grid[("A", "B")]["runs_needed"]
+    sd = grid[("A", "B")]["pooled_sd"]
+    assert [t["difference"] for t in (small, large, huge)] == [25.0, 100.0, 5000.0]
+    for t in (small, large):  # the fewest runs that detect it: one fewer would not
+        for n, level in ((t["runs"], 0.05), (t["runs_holm"], 0.05 / 3)):
+            assert detectable_difference(sd, n, alpha=level) <= t["difference"]
+            assert detectable_difference(sd, n - 1, alpha=level) > t["difference"]
+    assert small["runs"] > large["runs"]
+    # 50x the SD: a t test needs 2 a side, the permutation test cannot pass below 4 (Holm's 0.05 / 3: 5)
+    assert (
+        (huge["runs"], huge["runs_holm"])
+        == (permutation_min_runs(0.05), permutation_min_runs(0.05 / 3))
+        == (4, 5)
+    )
     md = render_markdown(analysis, "$comparisons")
-    assert "What a bigger budget buys" in md and "runs a side for 25 (Holm)" in md
-    first = grid[0]["runs_needed"][0]
-    assert f"| {first['runs']} ({first['runs_holm']}) |" in md
+    budget = md.split("What a bigger budget buys")[1]
+    assert "runs a side for 25 (Holm)" in budget and "p ≤ 0.05 / 3" in budget and "C − B" not in budget
+    assert f"| {small['runs']} ({small['runs_holm']}) |" in budget
     unsized = analyse_study([], episodes, actions, comparisons=pairs, reps=50)
     assert "bigger budget" not in render_markdown(unsized, "$comparisons")
-    with pytest.raises(ValueError, match=r"got -5\.0"):
-        analyse_study([], episodes, actions, comparisons=pairs, reps=50, budget_targets=[-5.0])
+    with pytest.raises(ValueError, match=r"got \[-5\.0\]"):
+        analyse_study([], episodes, actions, comparisons=pairs, reps=50, budget_targets=[100, -5.0])
     with pytest.raises(SystemExit):  # the CLI refuses it before reading anything
         report_main(["--train", ".", "--grid", ".", "--out", "x", "--budget-targets", "0"])
 

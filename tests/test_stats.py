@@ -8,9 +8,11 @@ from scipy import stats as sps
 
 from torchrl_robust.evaluation.stats import (
     aggregate_intervals,
+    compare_across_seeds,
     detectable_difference,
     holm_adjust,
     performance_profiles,
+    permutation_min_runs,
     runs_needed,
 )
 
@@ -65,6 +67,17 @@ def test_runs_needed_is_the_fewest_runs_whose_detectable_difference_reaches_it()
             runs_needed(bad, 100.0)
         with pytest.raises(ValueError, match="difference must be"):
             runs_needed(100.0, bad)
+
+
+@pytest.mark.parametrize("alpha", [0.05, 0.05 / 7])
+def test_permutation_min_runs_is_where_the_permutation_test_first_can_pass(alpha):
+    """Fully separated groups give the smallest p there is: it passes at n a side, not at n - 1."""
+    n = permutation_min_runs(alpha)
+    for runs, passes in ((n, True), (n - 1, False)):
+        out = compare_across_seeds([100.0 + i for i in range(runs)], [float(i) for i in range(runs)])
+        assert out["exact"] and (out["p_permutation"] <= alpha) is passes
+    with pytest.raises(ValueError, match=r"got 1\.5"):
+        permutation_min_runs(1.5)
 
 
 def test_iqm_intervals_are_rliables_reproducible_and_refuse_nan():

@@ -77,6 +77,7 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
         assert checks["judge"] == judge and checks["judge_attack_drop"] is not None
     pairs = {(c["first"], c["second"]) for c in results["comparisons"]}
     assert pairs == {("EAR-DDPG", "DDPG")} and {c["family"] for c in results["comparisons"]} == {7}
+    assert {t["difference"] for c in results["comparisons"] for t in c["runs_needed"]} == {100, 200, 300}
     md = (tmp_path / "report" / "results.md").read_text()
     assert "EAR-DDPG − AR-DDPG (1:1)" in md.split("Planned, without runs")[1]  # named as not run yet
     for heading in (
@@ -84,6 +85,7 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
         "Aggregates over runs",
         "Gait at nominal dynamics",
         "judge_attacked",
+        "What a bigger budget buys",  # reproduce.sh's --budget-targets 100 200 300
     ):
         assert heading in md, heading
     # the author group: evaluated with the DDPG family's judge, recorded under record/author/, its own report

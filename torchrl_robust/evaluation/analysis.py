@@ -51,6 +51,7 @@ from torchrl_robust.evaluation.stats import (
     holm_adjust,
     mean_ci,
     performance_profiles,
+    permutation_min_runs,
     runs_needed,
 )
 from torchrl_robust.evaluation.study import cell_mean, stack_size
@@ -63,6 +64,7 @@ __all__ = [
     "SCORES",
     "StudyAnalysis",
     "analyse_study",
+    "checked_targets",
     "compare_paired",
     "gait_of",
     "grid_aggregates",
@@ -340,6 +342,22 @@ def _per_run(scores: dict, label: str, metric: str) -> list[float]:
     return [s[metric] for (lb, _), s in sorted(scores.items()) if lb == label and s[metric] == s[metric]]
 
 
+def checked_targets(targets: Sequence[float]) -> list[float]:
+    """``targets`` as floats, each a positive finite difference; a ValueError names a bad one.
+
+    Examples:
+        >>> checked_targets((100, 200.0))
+        [100.0, 200.0]
+    """
+    out = [float(t) for t in targets]  # once: a generator would be spent by the check
+    bad = [t for t in out if not (t > 0 and math.isfinite(t))]
+    if bad:
+        raise ValueError(
+            f"target differences must be positive finite return differences (e.g. 200), got {bad} in {out}"
+        )
+    return out
+
+
 def planned_comparisons(
     scores: dict[RunKey, dict[str, float]],
     pairs: Sequence[tuple[str, str]],
@@ -362,24 +380,24 @@ def planned_comparisons(
     plan, never laxer.
 
     ``targets`` sizes a bigger study from this one's spread: for each target difference,
-    ``runs_needed`` holds the runs a side (:func:`~.stats.runs_needed`, 80% power) at
-    p ≤ 0.05 (``runs``) and at Holm's strictest step (``runs_holm``); empty where the
-    pooled SD is not a positive number (one run a side, or identical scores).
+    ``runs_needed`` holds the runs a side it takes to detect it with 80% power
+    (:func:`~.stats.runs_needed`, at least :func:`~.stats.permutation_min_runs`, below which
+    the permutation test cannot pass at all) at p ≤ 0.05 (``runs``) and at Holm's strictest
+    step (``runs_holm``); empty where the pooled SD is not a positive number (one run a side,
+    or identical scores).
 
     Examples:
         >>> scores = {("A", s): {"m": 10.0 + s} for s in range(4)}
         >>> scores |= {("B", s): {"m": float(s)} for s in range(4)}
-        >>> (c,) = planned_comparisons(scores, [("A", "B")], ["m"], targets=[5.0])
+        >>> (c,) = planned_comparisons(scores, [("A", "B")], ["m"])
         >>> c["difference"], round(c["p_holm"], 3), c["significant_holm"], c["family"]
         (10.0, 0.029, True, 1)
-        >>> c["runs_needed"]  # a 5 difference at this spread (pooled SD 1.29)
-        [{'difference': 5.0, 'runs': 3, 'runs_holm': 3}]
+        >>> scores |= {("C", s): {"m": 3.0 * s} for s in range(4)}  # pooled SD with A: 2.89
+        >>> _, c = planned_comparisons(scores, [("A", "B"), ("A", "C")], ["m"], targets=[2.0, 20.0])
+        >>> c["runs_needed"]  # 20: a t test needs 2-3 a side, the permutation test 4 (5 at Holm's 0.025)
+        [{'difference': 2.0, 'runs': 34, 'runs_holm': 41}, {'difference': 20.0, 'runs': 4, 'runs_holm': 5}]
     """
-    for t in targets:
-        if not (t > 0 and math.isfinite(t)):
-            raise ValueError(
-                f"a target difference must be a positive finite number, got {t} in {list(targets)}"
-            )
+    targets = checked_targets(targets)
     out: list[dict[str, Any]] = []
     if not pairs:
         return out
@@ -415,9 +433,11 @@ def planned_comparisons(
                 else float("inf"),
                 runs_needed=[
                     {
-                        "difference": float(t),
-                        "runs": runs_needed(sd, t),
-                        "runs_holm": runs_needed(sd, t, alpha=strictest),
+                        "difference": t,
+                        "runs": max(runs_needed(sd, t), permutation_min_runs(0.05)),
+                        "runs_holm": max(
+                            runs_needed(sd, t, alpha=strictest), permutation_min_runs(strictest)
+                        ),
                     }
                     for t in targets
                 ]
@@ -532,6 +552,7 @@ def analyse_study(
     a typo) gets no row and still counts in its family (:func:`planned_comparisons`); the
     report lists it as planned without runs.
     """
+    budget_targets = checked_targets(budget_targets)  # before any scoring
     scores = run_scores(episodes, actions)
     labels = ordered_labels({lb for lb, _ in scores})
     metrics = [m for m in SCORES if any(s[m] == s[m] for s in scores.values())]  # NaN != NaN

@@ -340,7 +340,7 @@ def _budget(a: StudyAnalysis) -> list[str]:
     if not sized:
         return []
     targets = [t["difference"] for t in sized[0]["runs_needed"]]
-    header = ["", "score", "pooled SD", *(f"runs a side for {t:.0f} (Holm)" for t in targets)]
+    header = ["", "score", "pooled SD", *(f"runs a side for {t:g} (Holm)" for t in targets)]
     rows = [
         [f"{c['first']} − {c['second']}", c["metric"], f"{c['pooled_sd']:.0f}",
          *(f"{t['runs']} ({t['runs_holm']})" for t in c["runs_needed"])]
@@ -349,7 +349,8 @@ def _budget(a: StudyAnalysis) -> list[str]:
     text = (
         "What a bigger budget buys: the runs a side each difference needs to be detected with 80% power at "
         "this study's pooled SD (two-sided t test at p ≤ 0.05; in brackets at Holm's strictest step, "
-        f"p ≤ 0.05 / {len(a.pairs)})."
+        f"p ≤ 0.05 / {len(a.pairs)}), and never fewer than the permutation test needs to reach that level at "
+        "all. Pairs with one run a side, or no spread, have no SD to size from and are left out."
     )
     return [text, _table(header, rows)]
 

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections import defaultdict
 from collections.abc import Sequence
@@ -36,6 +35,7 @@ from torchrl_robust.evaluation.analysis import (
     SCORES,
     StudyAnalysis,
     analyse_study,
+    checked_targets,
     compare_paired,
     nominal_gait,
     run_scores,
@@ -226,9 +226,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.template is not None and not args.template.is_file():
         parser.error(f"--template {args.template} is not a file")
     comparisons = None if args.compare is None else [_pair(parser, c) for c in args.compare]
-    bad = [t for t in args.budget_targets if not (t > 0 and math.isfinite(t))]
-    if bad:
-        parser.error(f"--budget-targets {bad}: each target is a positive return difference, e.g. 200")
+    try:  # before anything is read
+        checked_targets(args.budget_targets)
+    except ValueError as err:
+        parser.error(f"--budget-targets: {err}")
     payload = write_report(
         args.train,
         args.grid,

@@ -28,6 +28,7 @@ __all__ = [
     "holm_adjust",
     "mean_ci",
     "performance_profiles",
+    "permutation_min_runs",
     "runs_needed",
     "t_quantile_975",
 ]
@@ -189,6 +190,25 @@ def detectable_difference(
     d = power_.TTestIndPower().solve_power(effect_size=None, nobs1=n, alpha=alpha, power=power, ratio=m / n)
     # statsmodels answers a 1-element array, not a scalar, when its fallback root finder ran (large n)
     return float(np.squeeze(d)) * float(sd)
+
+
+def permutation_min_runs(alpha: float = 0.05) -> int:
+    """The fewest runs a side at which :func:`compare_across_seeds` can reach p ≤ ``alpha`` at all.
+
+    Its exact two-sided permutation test of n vs n runs cannot go below 2 / C(2n, n) (the
+    observed split and its mirror image), whatever the difference: a study sized by a t test
+    alone (:func:`runs_needed`) can be too small for the verdict it will be judged by.
+
+    Examples:
+        >>> permutation_min_runs(0.05), permutation_min_runs(0.05 / 7)  # 4 vs 4: 0.029; 6 vs 6: 0.0022
+        (4, 6)
+    """
+    if not 0 < alpha < 1:
+        raise ValueError(f"alpha must be a significance level in (0, 1), got {alpha}")
+    n = 2
+    while 2 / math.comb(2 * n, n) > alpha:
+        n += 1
+    return n
 
 
 def runs_needed(sd: float, difference: float, *, alpha: float = 0.05, power: float = 0.8) -> int:
