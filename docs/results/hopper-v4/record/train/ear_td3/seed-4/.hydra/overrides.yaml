@@ -1,0 +1,12 @@
+- env=Hopper-v4
+- alpha=0.1
+- train.total_frames=500000
+- train.eval_every=50000
+- train.eval_episodes=5
+- train.checkpoint_every=100000
+- logger=csv
+- threads=1
+- algo=ear_td3
+- network.actor_cells=[64,64]
+- network.critic_cells=[64,64]
+- seed=4
