@@ -384,7 +384,7 @@ def planned_comparisons(
     (:func:`~.stats.runs_needed`, at least :func:`~.stats.permutation_min_runs`, below which
     the permutation test cannot pass at all) at p ≤ 0.05 (``runs``) and at Holm's strictest
     step (``runs_holm``); empty where the pooled SD is not a positive number (one run a side,
-    or identical scores).
+    or identical scores), and absent without ``targets``.
 
     Examples:
         >>> scores = {("A", s): {"m": 10.0 + s} for s in range(4)}
@@ -431,7 +431,10 @@ def planned_comparisons(
                 detectable_holm=detectable_difference(sd, n, k, alpha=strictest)
                 if row["min_p"] <= strictest
                 else float("inf"),
-                runs_needed=[
+            )
+            if targets:  # only when asked: a report without targets keeps the keys it always had
+                has_sd = sd > 0 and math.isfinite(sd)
+                row["runs_needed"] = [
                     {
                         "difference": t,
                         "runs": max(runs_needed(sd, t), permutation_min_runs(0.05)),
@@ -440,10 +443,8 @@ def planned_comparisons(
                         ),
                     }
                     for t in targets
+                    if has_sd
                 ]
-                if sd > 0 and math.isfinite(sd)
-                else [],
-            )
         out += rows
     return out
 
