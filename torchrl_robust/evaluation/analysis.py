@@ -420,6 +420,8 @@ def planned_comparisons(
         raw = [r["p_permutation"] for r in rows]
         adjusted = holm_adjust([p if p == p else 1.0 for p in raw] + [1.0] * (len(pairs) - len(rows)))
         strictest = 0.05 / len(pairs)
+        # below these run counts the permutation test cannot pass at all, whatever the t test says
+        floor, floor_holm = permutation_min_runs(0.05), permutation_min_runs(strictest)
         for row, p, p_raw in zip(rows, adjusted, raw):
             sd, n, k = row["pooled_sd"], row["n_first"], row["n_second"]
             row.update(
@@ -433,18 +435,18 @@ def planned_comparisons(
                 else float("inf"),
             )
             if targets:  # only when asked: a report without targets keeps the keys it always had
-                has_sd = sd > 0 and math.isfinite(sd)
-                row["runs_needed"] = [
-                    {
-                        "difference": t,
-                        "runs": max(runs_needed(sd, t), permutation_min_runs(0.05)),
-                        "runs_holm": max(
-                            runs_needed(sd, t, alpha=strictest), permutation_min_runs(strictest)
-                        ),
-                    }
-                    for t in targets
-                    if has_sd
-                ]
+                row["runs_needed"] = (
+                    [
+                        {
+                            "difference": t,
+                            "runs": max(runs_needed(sd, t), floor),
+                            "runs_holm": max(runs_needed(sd, t, alpha=strictest), floor_holm),
+                        }
+                        for t in targets
+                    ]
+                    if sd > 0 and math.isfinite(sd)
+                    else []
+                )
         out += rows
     return out
 

@@ -131,11 +131,9 @@ def compare_across_seeds(
     test = sps.permutation_test(
         (a, b), _distance_of_means, alternative="greater", n_resamples=max_permutations, rng=rng
     )
-    splits = math.comb(n + m, n)
-    exact = splits <= max_permutations
-    # the observed split always counts; with equal sizes its mirror image (groups swapped) too.
+    exact = math.comb(n + m, n) <= max_permutations
     # A Monte-Carlo p counts the observed split once more (SciPy's +1): its floor is 1/(draws + 1)
-    min_p = (2 if n == m else 1) / splits if exact else 1 / (max_permutations + 1)
+    min_p = _exact_min_p(n, m) if exact else 1 / (max_permutations + 1)
     return {
         "difference": difference,
         "ci_low": float(interval.low),
@@ -206,9 +204,15 @@ def permutation_min_runs(alpha: float = 0.05) -> int:
     if not 0 < alpha < 1:
         raise ValueError(f"alpha must be a significance level in (0, 1), got {alpha}")
     n = 2
-    while 2 / math.comb(2 * n, n) > alpha:
+    while _exact_min_p(n, n) > alpha:
         n += 1
     return n
+
+
+def _exact_min_p(n: int, m: int) -> float:
+    # the exact two-sided test's smallest p: the observed split always counts, and with equal sizes its
+    # mirror image (groups swapped) too
+    return (2 if n == m else 1) / math.comb(n + m, n)
 
 
 def runs_needed(sd: float, difference: float, *, alpha: float = 0.05, power: float = 0.8) -> int:
