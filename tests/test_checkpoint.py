@@ -314,3 +314,148 @@ def test_a_write_that_hits_a_full_disk_cleans_up_and_keeps_the_previous(tmp_path
     monkeypatch.setattr(torch, "save", real_save)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["checkpoint-000000000001", "latest"]
     assert manager.load()[0]["frames"] == 1
+
+
+# ---------------------------------------------------------------------- issue 39: kill windows, manifests
+def test_a_complete_checkpoint_newer_than_latest_is_used(tmp_path):
+    """A kill between the folder's rename and the ``latest`` swap: the complete new folder is loaded."""
+    manager = CheckpointManager(tmp_path)
+    manager.save(_state(1), frames=1000, buffer=_buffer(rows=100))
+    manager.save(_state(2), frames=2000, buffer=_buffer(rows=200))
+    (tmp_path / "latest").write_text("checkpoint-000000001000")  # the pointer swap never happened
+    rb = _buffer(rows=0)
+    state, path = manager.load(rb)  # no warning: nothing was skipped
+    assert path.name == "checkpoint-000000002000" and state["frames"] == 2 and len(rb) == 200
+
+
+def _rewrite_manifest(folder: Path, files: dict) -> None:
+    manifest = json.loads((folder / "manifest.json").read_text())
+    (folder / "manifest.json").write_text(json.dumps({**manifest, "files": files}))
+
+
+def test_a_file_the_manifest_does_not_list_is_never_loaded_unchecked(tmp_path):
+    manager = CheckpointManager(tmp_path)
+    manager.save(_state(1), frames=1000, buffer=_buffer(rows=100))
+    latest = manager.save(_state(2), frames=2000, buffer=_buffer(rows=200))
+    listed = json.loads((latest / "manifest.json").read_text())["files"]
+    # a byte-flipped buffer.pt left out of the manifest: skipped, not loaded
+    data = bytearray((latest / "buffer.pt").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (latest / "buffer.pt").write_bytes(bytes(data))
+    _rewrite_manifest(latest, {"state.pt": listed["state.pt"]})
+    rb = _buffer(rows=0)
+    with pytest.warns(
+        CheckpointWarning, match=r"002000: manifest.json does not list buffer\.pt \(buffer\.pt is on"
+    ):
+        state, _ = manager.load(rb)
+    assert state["frames"] == 1 and len(rb) == 100
+    assert manager.load()[0]["frames"] == 2  # the state alone is listed and checked: evaluation reads it
+    shutil.rmtree(tmp_path / "checkpoint-000000001000")
+    # files={} with the buffer deleted: neither a resume nor evaluation reads anything
+    (latest / "buffer.pt").unlink()
+    _rewrite_manifest(latest, {})
+    with pytest.raises(CheckpointError, match=r"it holds no replay buffer"):
+        manager.load(_buffer(rows=0))
+    with pytest.raises(CheckpointError, match=r"manifest.json does not list state\.pt"):
+        manager.load()
+    # a manifest listing only a path outside the folder: refused, and no file beside it is read
+    outside = tmp_path / "elsewhere.pt"
+    torch.save({"frames": 3}, outside)
+    entry = {"size": outside.stat().st_size, "sha256": ckpt_module._sha256(outside)}
+    for name in ("../elsewhere.pt", str(outside)):
+        _rewrite_manifest(latest, {name: entry})
+        with pytest.raises(CheckpointError, match=r"a path outside the checkpoint folder"):
+            manager.load()
+
+
+def test_a_resume_refuses_a_checkpoint_without_its_buffer_unless_asked(tmp_path):
+    manager = CheckpointManager(tmp_path)
+    manager.save(_state(1), frames=1000, buffer=_buffer(rows=100))
+    manager.save(_state(2), frames=2000)  # no buffer: a resume from it would train another run
+    rb = _buffer(rows=0)
+    with pytest.warns(CheckpointWarning, match=r"002000: it holds no replay buffer"):
+        state, _ = manager.load(rb)
+    assert state["frames"] == 1 and len(rb) == 100  # the previous one, with its buffer
+    shutil.rmtree(tmp_path / "checkpoint-000000001000")
+    with pytest.raises(CheckpointError, match=r"no usable checkpoint.*it holds no replay buffer"):
+        manager.load(rb)
+    with pytest.warns(
+        CheckpointWarning, match=r"checkpoint-000000002000 holds no replay buffer.*EMPTY buffer"
+    ):
+        state, _ = manager.load(rb, allow_missing_buffer=True)  # asked for: loud, and the buffer is emptied
+    assert state["frames"] == 2 and len(rb) == 0
+    assert manager.load()[0]["frames"] == 2  # evaluation reads no buffer
+
+
+def test_upgrade_re_manifests_a_current_checkpoint_that_lost_its_manifest_and_keeps_its_buffer(
+    tmp_path, capsys
+):
+    run = tmp_path / "run"
+    manager = CheckpointManager(run / "checkpoints")
+    folder = manager.save(_state(1), frames=1000, buffer=_buffer(rows=100))
+    buffer_bytes = (folder / "buffer.pt").read_bytes()
+    (folder / "manifest.json").unlink()
+    with pytest.raises(CheckpointError, match=r"though its files are of the current format") as err:
+        manager.load(_buffer(rows=0))
+    assert "format 1)" not in str(err.value)
+    assert ckpt_module.main(["--upgrade", str(run)]) == 0  # the command the message names
+    out = capsys.readouterr().out
+    assert "0 checkpoint(s) converted, 1 re-manifested" in out and str(folder) in out
+    assert (folder / "buffer.pt").read_bytes() == buffer_bytes  # kept byte for byte, not dropped
+    rb = _buffer(rows=0)
+    state, _ = manager.load(rb)
+    assert state["frames"] == 1 and len(rb) == 100
+    assert torch.equal(rb.storage[:100]["observation"][:, 0], torch.arange(100.0))
+
+
+def test_upgrade_refuses_what_it_cannot_convert_and_changes_nothing(tmp_path):
+    # a current-format checkpoint without its manifest whose buffer is damaged: it cannot be vouched for
+    manager = CheckpointManager(tmp_path / "a" / "checkpoints")
+    folder = manager.save(_state(1), frames=1000, buffer=_buffer(rows=100))
+    (folder / "manifest.json").unlink()
+    data = bytearray((folder / "buffer.pt").read_bytes())
+    data[len(data) // 2] ^= 0xFF  # same size: only the zip's own CRC-32 tells
+    (folder / "buffer.pt").write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match=r"buffer\.pt fails its zip CRC-32 check.*nothing was changed"):
+        upgrade_checkpoints(tmp_path / "a")
+    assert sorted(p.name for p in folder.iterdir()) == ["buffer.pt", "state.pt"]
+    # a format-1 folder holding a file the converter does not know: not dropped
+    legacy = _legacy_checkpoint(tmp_path / "b" / "checkpoints", _buffer(capacity=64, rows=10), frames=10)
+    (legacy / "notes.txt").write_text("mine")
+    with pytest.raises(CheckpointError, match=r"notes\.txt is not a checkpoint file the converter knows"):
+        upgrade_checkpoints(tmp_path / "b")
+    assert sorted(p.name for p in legacy.iterdir()) == ["buffer", "notes.txt", "state.pt"]
+
+
+def test_the_converters_refusal_is_one_line_naming_the_file(tmp_path, capsys):
+    marker = tmp_path / "pwned"
+    folder = _malicious_checkpoint(tmp_path / "run" / "checkpoints", marker, manifest=False)
+    assert ckpt_module.main(["--upgrade", str(tmp_path / "run")]) == 1  # not a traceback
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and err.startswith("error: ")
+    assert f"{folder / 'state.pt'} is not a format-1 torchrl_robust checkpoint" in err
+    assert not marker.exists() and sorted(p.name for p in folder.iterdir()) == ["state.pt"]
+
+
+def test_a_checkpoint_newer_than_the_one_saved_is_pruned_not_kept_as_the_fallback(tmp_path):
+    manager = CheckpointManager(tmp_path)
+    manager.save(_state(1), frames=1000)
+    newer = manager.save(_state(2), frames=2000)
+    data = bytearray((newer / "state.pt").read_bytes())
+    data[len(data) // 2] ^= 0xFF  # same size: it passes the prune's size check
+    (newer / "state.pt").write_bytes(bytes(data))
+    with pytest.warns(CheckpointWarning):
+        assert manager.load()[0]["frames"] == 1
+    manager.save(_state(3), frames=1500)  # the resumed run's next checkpoint
+    # the damaged, newer one must not count as the fallback (1000 would be deleted for it)
+    assert [p.name for p in manager.folders()] == ["checkpoint-000000001500", "checkpoint-000000001000"]
+
+
+def test_saves_without_pruning_keep_everything_until_retain(tmp_path):
+    manager = CheckpointManager(tmp_path)
+    for frames in (1, 2, 3):
+        manager.save(_state(frames), frames=frames, prune=False)
+    assert len(manager.folders()) == 3
+    manager.retain(["checkpoint-000000000003", "checkpoint-000000000001"])
+    assert [p.name for p in manager.folders()] == ["checkpoint-000000000003", "checkpoint-000000000001"]
+    assert not list(tmp_path.glob(".*.tmp"))

@@ -198,8 +198,9 @@ def _summary(sweep_dir):
         return list(csv.DictReader(f))
 
 
-@pytest.mark.parametrize("launcher", ["local", "submitit_local"])
+@pytest.mark.parametrize("launcher", ["basic", "local", "submitit_local"])
 def test_sweep_over_checkpoints_aggregates(trained, tmp_path, launcher):
+    # sequential (basic) and parallel jobs each lock their own job folder: none waits on another
     sweep = tmp_path / launcher
     proc = _run_sweep(sweep, launcher, f"checkpoint={trained / 'ddpg'},{trained / 'ear_ddpg'}")
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]

@@ -7,7 +7,10 @@ temporary folder of a first checkpoint, no complete ``result.json``).
 
 import csv
 import json
+import os
 import shutil
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
@@ -18,13 +21,17 @@ from conftest import tiny_run
 from torchrl_robust.config import compose_config
 from torchrl_robust.evaluation import evaluate_grid, write_summary
 from torchrl_robust.evaluation.analysis import analyse_study
-from torchrl_robust.evaluation.job import run_grid_job
+from torchrl_robust.evaluation.job import EvaluationJobError, run_grid_job
+from torchrl_robust.evaluation.record import record_sweep
 from torchrl_robust.evaluation.render import render_markdown
 from torchrl_robust.evaluation.study import load_episodes
 from torchrl_robust.evaluation.sweep import EvaluationWarning, evaluation_records, mark_duplicates
 from torchrl_robust.trainers import attack_drop, critic_calibration, run_episodes, train
+from torchrl_robust.trainers.checkpoint import CheckpointError, CheckpointManager, CheckpointWarning
+from torchrl_robust.trainers.lock import RunLockedError
 from torchrl_robust.trainers.runs import load_run
 
+ROOT = Path(__file__).resolve().parents[1]
 GRID = ["grid.masses=[1.0]", "grid.perturbations=[none]", "grid.episodes=2", "grid.workers=1"]
 
 
@@ -43,6 +50,24 @@ def _copy(run: Path, dest: Path, *, seed: int | None = None) -> Path:
     return dest
 
 
+def _damage_final_checkpoint(run: Path) -> Path:
+    """As after a disk fault: a valid earlier checkpoint (at 300 frames) and the final one truncated."""
+    state, final = CheckpointManager(run / "checkpoints").load()
+    state["run_state"]["frames"] = 300
+    # saved aside and moved in, so that the run's own checkpoints (and `latest`: the final one) stay
+    earlier = CheckpointManager(run / "aside").save(state, frames=300)
+    earlier.rename(run / "checkpoints" / earlier.name)
+    shutil.rmtree(run / "aside")
+    (final / "state.pt").write_bytes((final / "state.pt").read_bytes()[:100])
+    return run
+
+
+def _truncate_checkpoints(run: Path) -> Path:
+    for path in run.glob("checkpoints/checkpoint-*/state.pt"):
+        path.write_bytes(path.read_bytes()[:100])
+    return run
+
+
 def _unfinish(run: Path) -> Path:
     (run / "result.json").unlink()  # as after a kill: the last periodic checkpoint, no result
     return run
@@ -54,6 +79,13 @@ def _job(folder: Path, out: Path, *overrides: str) -> dict:
     return run_grid_job(compose_config([f"checkpoint={folder}", *GRID, *overrides]), out)
 
 
+def _failing_job(folder: Path, out: Path, *overrides: str) -> dict:
+    """:func:`_job` of a job with failed runs: it raises once its files are written; its payload."""
+    with pytest.raises(EvaluationJobError) as caught:
+        _job(folder, out, *overrides)
+    return caught.value.payload
+
+
 def _csv(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
@@ -62,15 +94,13 @@ def _csv(path: Path) -> list[dict]:
 def test_a_bad_run_fails_alone_and_the_others_are_written(good, tmp_path, monkeypatch):
     runs = tmp_path / "runs"
     _copy(good, runs / "a_good")
-    truncated = _copy(good, runs / "b_truncated", seed=1)
-    for path in truncated.glob("checkpoints/checkpoint-*/state.pt"):
-        path.write_bytes(path.read_bytes()[:100])
+    _truncate_checkpoints(_copy(good, runs / "b_truncated", seed=1))
     killed = runs / "c_killed"  # killed while writing its first checkpoint: only the temporary folder
     (killed / "checkpoints" / ".checkpoint-300.tmp").mkdir(parents=True)
     shutil.copyfile(good / "config.yaml", killed / "config.yaml")
     sweep = tmp_path / "sweep"
     with pytest.warns(EvaluationWarning, match="b_truncated was not evaluated"):
-        payload = _job(runs, sweep / "job")
+        payload = _failing_job(runs, sweep / "job")
     by_name = {Path(r["run"]["run_dir"]).name: r["run"] for r in payload["runs"]}
     assert [by_name[n]["status"] for n in ("a_good", "b_truncated", "c_killed")] == ["ok", "failed", "failed"]
     assert (
@@ -97,7 +127,7 @@ def test_a_bad_run_fails_alone_and_the_others_are_written(good, tmp_path, monkey
     evaluated = []
     monkeypatch.setattr(job, "evaluate_grid", lambda run, **kw: evaluated.append(Path(run).name) or 1 / 0)
     with pytest.warns(EvaluationWarning):
-        again = _job(runs, sweep / "job")
+        again = _failing_job(runs, sweep / "job")
     assert evaluated == ["b_truncated", "c_killed"]
     assert again["runs"][0] == payload["runs"][0] and "ZeroDivisionError" in again["runs"][1]["run"]["error"]
 
@@ -201,6 +231,88 @@ def test_an_unfinished_run_is_named_and_left_out_unless_allowed(good, tmp_path):
     summary = write_summary(tmp_path / "allowed")
     assert [a["seeds"] for a in summary["by_algorithm"]] == [2]
     assert sorted(r["complete"] for r in _csv(tmp_path / "allowed" / "summary.csv")) == ["False", "True"]
+
+
+def test_a_finished_run_whose_final_checkpoint_is_damaged_is_failed_in_every_table(good, tmp_path):
+    """Its earlier checkpoint is not the finished run: never ``ok, complete=True`` at fewer frames."""
+    runs = tmp_path / "runs"
+    _copy(good, runs / "a_good")
+    damaged = _damage_final_checkpoint(_copy(good, runs / "b_damaged", seed=1))
+    assert json.loads((damaged / "result.json").read_text())["frames"] == 600
+    sweep = tmp_path / "sweep"
+    with pytest.warns(CheckpointWarning), pytest.warns(EvaluationWarning, match="b_damaged was not"):
+        payload = _failing_job(runs, sweep / "job")
+    by_name = {Path(r["run"]["run_dir"]).name: r["run"] for r in payload["runs"]}
+    assert by_name["a_good"]["status"] == "ok" and by_name["b_damaged"]["status"] == "failed"
+    error = by_name["b_damaged"]["error"]
+    assert "finished at 600 frames (result.json)" in error and "checkpoint-000000000300, is at 300" in error
+    rows = _csv(sweep / "job" / "grid.csv")
+    assert [(Path(r["run_dir"]).name, r["status"], r["complete"]) for r in rows] == [
+        ("a_good", "ok", "True"), ("b_damaged", "failed", ""),
+    ]  # fmt: skip
+    summary = write_summary(sweep)
+    assert sorted(r["status"] for r in _csv(sweep / "summary.csv")) == ["failed", "ok"]
+    assert [a["seeds"] for a in summary["by_algorithm"]] == [1]
+    assert [r["seed"] for r in load_episodes(sweep)] == [0]  # the report never sees it
+    # nor is it taken as a finished judge, by a job or by evaluate_grid
+    judged = ['grid.perturbations=[none,"judge_vertex:0.1"]', f"grid.judge={damaged}"]
+    with pytest.warns(CheckpointWarning), pytest.raises(ValueError, match="finished at 600 frames"):
+        _job(good, tmp_path / "judged", *judged)
+    assert not (tmp_path / "judged" / "grid.json").exists()
+    with pytest.warns(CheckpointWarning), pytest.raises(ValueError, match=r"cannot judge: .*finished at 600"):
+        evaluate_grid(good, perturbations=["none", "judge_vertex:0.1"], episodes=1, workers=1, judge=damaged)
+    # nor recorded as the finished run, and a refused run leaves nothing in the record
+    (damaged / ".hydra").mkdir()
+    (damaged / ".hydra" / "overrides.yaml").write_text("- seed=1\n")
+    with pytest.warns(CheckpointWarning), pytest.raises(CheckpointError, match="finished at 600 frames"):
+        record_sweep(runs, tmp_path / "record", training=True)
+    assert not (tmp_path / "record").exists() or not any((tmp_path / "record").iterdir())
+
+
+def test_a_job_with_failed_runs_exits_non_zero_and_says_how_many(good, tmp_path):
+    """A judge job whose only run failed used to exit 0 and print "1 run(s) evaluated"."""
+    broken = _truncate_checkpoints(_copy(good, tmp_path / "runs" / "broken", seed=1))
+    out = tmp_path / "judged"
+    cmd = [sys.executable, "run.py", f"checkpoint={broken}", 'grid.perturbations=[none,"judge_vertex:0.1"]',
+           f"grid.judge={good}", *GRID, f"hydra.run.dir={out}"]  # fmt: skip
+    env = {**os.environ, "WANDB_MODE": "disabled"}
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode != 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "run(s) evaluated" not in proc.stdout
+    assert f"1 of 1 run(s) under checkpoint={broken} could not be evaluated" in proc.stderr
+    assert f"{broken}: CheckpointError: no usable checkpoint" in proc.stderr
+    (entry,) = json.loads((out / "grid.json").read_text())["runs"]  # written before it failed
+    assert entry["run"]["status"] == "failed"
+    # the same without a judge, and the error holds what the job would have returned
+    _copy(good, tmp_path / "runs" / "good")
+    with pytest.warns(EvaluationWarning), pytest.raises(EvaluationJobError) as caught:
+        _job(tmp_path / "runs", tmp_path / "plain")
+    assert str(caught.value).startswith("1 of 2 run(s) under checkpoint=")
+    assert [r["run_dir"] for r in caught.value.failed] == [str(broken)]
+    assert [r["run"]["status"] for r in caught.value.payload["runs"]] == ["failed", "ok"]
+
+
+def test_a_second_job_into_a_folder_in_use_exits_at_once_naming_the_first(good, tmp_path):
+    """The evaluation folder's lock: a job writing it (here a process holding its lock) keeps others out."""
+    out = tmp_path / "job"
+    code = (
+        "import sys; from torchrl_robust.trainers.lock import RunLock\n"
+        "lock = RunLock(sys.argv[1]).acquire()  # held while this process lives\n"
+        "print('held', flush=True); sys.stdin.read()"
+    )
+    first = subprocess.Popen(
+        [sys.executable, "-c", code, str(out)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert first.stdout.readline().strip() == "held"
+        with pytest.raises(RunLockedError, match=rf"in use by another evaluation job, pid {first.pid} on "):
+            _job(good, out)
+        assert not (out / "grid.json").exists() and not (out / "grid.partial.json").exists()
+    finally:
+        first.stdin.close()  # the holder exits, and the kernel drops its lock
+        first.wait(timeout=60)
+    assert _job(good, out)["runs"][0]["run"]["status"] == "ok"  # free once the first one ended
+    assert _job(good, out)["reused"]  # and a job's own lock does not outlive it
 
 
 def test_two_copies_of_a_run_are_never_two_seeds(good, tmp_path):

@@ -1,9 +1,12 @@
 """The study report end to end: a real training multirun, two evaluation multiruns, the report CLI."""
 
+import csv
 import itertools
 import json
 import math
 import os
+import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -21,8 +24,10 @@ from torchrl_robust.evaluation.analysis import (
 from torchrl_robust.evaluation.record import SLIM_STATE_KEYS, record_sweep
 from torchrl_robust.evaluation.render import render_markdown
 from torchrl_robust.evaluation.report import write_report
-from torchrl_robust.evaluation.stats import compare_across_seeds
+from torchrl_robust.evaluation.stats import aggregate_intervals, compare_across_seeds
 from torchrl_robust.evaluation.study import load_episodes
+from torchrl_robust.evaluation.summary import write_summary
+from torchrl_robust.evaluation.sweep import EvaluationWarning
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = Path("docs") / "results" / "hopper-v4-v1"  # the first edition
@@ -245,13 +250,17 @@ def test_paired_comparison_uses_only_shared_conditions():
         row("A", 1, 1.0, [14.0, 24.0]),
         row("B", 0, 1.0, [7.0, 17.0]),
         row("A", 0, 2.0, [0.0, 0.0]),
+        row("A", 1, 2.0, [1.0, 1.0]),
     ]  # fmt: skip  (mass 2.0 has no B: not a shared condition)
     c = compare_paired(rows, "A", "B")
     assert c["conditions"] == 2
     assert c["difference"] == pytest.approx(5.0)  # A's mean over its runs (12, 22) minus B (7, 17)
     assert c["probability_of_improvement"] == 1.0
     assert c["unit"] == "cell × episode seed" and c["significant"] is None  # 2 conditions: no verdict
-    assert run_scores(rows)[("A", 0)]["worst_cell"] == 0.0
+    assert run_scores([r for r in rows if r["label"] == "A"])[("A", 0)]["worst_cell"] == 0.0
+    # scores are compared across algorithms: B without mass 2.0 would have a grid_mean of other cells
+    with pytest.raises(ValueError, match=r"B seed 0 lacks 1 of the sweep's 2 cells \(mass 2, friction 1"):
+        run_scores(rows)
 
 
 def test_cells_without_episodes_are_scored_from_their_means_and_paired_per_cell():
@@ -269,7 +278,7 @@ def test_cells_without_episodes_are_scored_from_their_means_and_paired_per_cell(
     assert (c["unit"], c["conditions"]) == ("cell", MIN_PAIRED_CONDITIONS)
     assert c["difference"] == pytest.approx(6.0) and c["significant"]
     # one run that kept its episodes does not switch the others to episode pairs
-    mixed = [*rows, row("A", 1, masses[0], 30.0, returns=[20.0, 40.0])]
+    mixed = [*rows, *(row("A", 1, m, 30.0, returns=[20.0, 40.0]) for m in masses)]
     assert compare_paired(mixed, "A", "B")["unit"] == "cell"
     # too few shared conditions: the difference and interval, but no verdict
     few = compare_paired(rows[:2] + rows[MIN_PAIRED_CONDITIONS : MIN_PAIRED_CONDITIONS + 2], "A", "B")
@@ -335,6 +344,64 @@ def test_render_fills_the_template_and_shows_one_run_comparisons_as_dashes():
 def test_report_refuses_to_write_into_its_inputs(tmp_path):
     with pytest.raises(ValueError, match="is the mass_friction sweep it reads"):
         write_report(tmp_path / "train", tmp_path, tmp_path)
+
+
+EAR_1 = "algo-ear_ddpg__seed-1"  # the job of EAR-DDPG seed 1 in the first edition's record
+NAMED = rf"EAR-DDPG seed 1 \([^)]*{EAR_1}, job {EAR_1}\)"  # how an error names that run
+CELL = r"mass 1\.5, friction 1, none"
+
+
+def _record_with(tmp_path: Path, edit) -> Path:
+    """A copy of the first edition's mass × friction record, ``edit`` applied to one EAR-DDPG seed 1 cell.
+
+    ``edit`` gets the cell at mass 1.5, friction 1 and returns its replacement (``None``: no such cell).
+    """
+    sweep = tmp_path / "mass_friction"
+    shutil.copytree(ROOT / STUDY / "record" / "mass_friction", sweep)
+    path = sweep / EAR_1 / "grid.json"
+    grid = json.loads(path.read_text())
+    (run,) = grid["runs"]
+    rows = [edit(r) if (r["mass"], r["friction"]) == (1.5, 1.0) else r for r in run["rows"]]
+    run["rows"] = [r for r in rows if r is not None]
+    path.write_text(json.dumps(grid))
+    return sweep
+
+
+def test_a_run_without_some_cell_is_an_error_naming_the_run_and_the_cell(tmp_path):
+    """It was averaged over fewer cells, and its algorithm's mean at that cell over fewer runs, silently."""
+    record, out = ROOT / STUDY / "record", tmp_path / "report"
+    grid = _record_with(tmp_path, lambda row: None)
+    lacks = rf"lacks 1 of the sweep's 55 cells \({CELL}\)"
+    with pytest.raises(ValueError, match=rf"^the mass × friction sweep: {NAMED} {lacks}"):
+        write_report(record / "train", grid, out, actions_dir=record / "action_perturbation", plots=False)
+    assert not out.exists()  # refused before anything is written
+    # nor may a run be missing from one sweep: each of its cells is a cell it lacks
+    actions = tmp_path / "action_perturbation"
+    shutil.copytree(record / "action_perturbation", actions)
+    shutil.rmtree(actions / "algo-ddpg__seed-2")
+    with pytest.raises(ValueError, match=r"^the action-perturbation sweep: DDPG seed 2 .* lacks 9 of the"):
+        write_report(record / "train", record / "mass_friction", out, actions_dir=actions, plots=False)
+    # the sweep's own summary (and so its plots) leaves the run out of every cell's mean and says so
+    with pytest.warns(EvaluationWarning, match=rf"{EAR_1} {lacks}"):
+        summary = write_summary(grid)
+    assert summary["failed_jobs"] == []
+    assert [(e["job"], e["status"]) for e in summary["excluded_runs"]] == [(EAR_1, "partial")]
+    ear = [a for a in summary["by_algorithm"] if a["label"] == "EAR-DDPG"]
+    assert len(ear) == 55 and {a["seeds"] for a in ear} == {4}  # seeds 0, 2, 3, 4 at every cell
+    with open(grid / "summary.csv", newline="") as f:
+        partial = [r for r in csv.DictReader(f) if r["job"] == EAR_1]
+    assert len(partial) == 54 and {r["status"] for r in partial} == {"partial"}
+    assert re.match(rf"partial: {lacks}, which other runs have", partial[0]["error"])
+
+
+def test_a_nan_return_is_refused_naming_the_run_and_the_cell(tmp_path):
+    record = ROOT / STUDY / "record"
+    grid = _record_with(tmp_path, lambda row: {**row, "return_mean": math.nan})
+    with pytest.raises(ValueError, match=rf"{NAMED} has a mean return of nan in the cell {CELL}"):
+        write_report(record / "train", grid, tmp_path / "report", actions_dir=record / "action_perturbation")
+    # rliable's own refusal names the entry, for callers of the statistics with no runs to name
+    with pytest.raises(ValueError, match=r"scores\['a'\]\[1\]\[0\] \(run 1, task 0 of a 2 × 2 matrix\)"):
+        aggregate_intervals({"a": [[1.0, 2.0], [math.nan, 3.0]]}, reps=10)
 
 
 def test_committed_study_report_is_what_its_record_gives(tmp_path, monkeypatch):

@@ -4,7 +4,8 @@
   algorithm, starting from the weights a single run with that seed starts from;
 - seeds are independent (own env seeds, own replay rows, own samples);
 - each seed writes an ordinary run folder that evaluation, the summary and a single-seed resume read;
-- a job resumes all S seeds from their checkpoints.
+- a job resumes all S seeds from their checkpoints, at the newest frame valid for every seed
+  (a kill between two seeds' saves, a damaged seed checkpoint), and never prunes that frame.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from torchrl_robust.evaluation.sweep import training_records
 from torchrl_robust.modules.ensemble import SeedEnsemble, StackedMLP, stack_modules, unstack_module
 from torchrl_robust.modules.networks import make_critic
 from torchrl_robust.trainers import SeedStackTrainer, load_run, train, train_seeds
+from torchrl_robust.trainers.checkpoint import CheckpointError, CheckpointWarning
 from torchrl_robust.trainers.seed_buffer import make_seed_replay_buffer, seed_rows
 from torchrl_robust.trainers.seed_stack import seed_config, seed_run_dir
 from torchrl_robust.trainers.trainer import Trainer, _StopFlag
@@ -329,3 +331,97 @@ def test_seed_jobs_of_one_setting_record_into_one_folder(tmp_path):
     with pytest.raises(ValueError, match=r"is a single run, but .* already records seed-stacked seeds"):
         record_sweep(tmp_path / "c", record, training=True)
     assert sorted(r["seed"] for r in training_records(record)) == [4, 6]
+
+
+# ---------------------------------------------------------------------- issue 39: a job's S saves
+class _Killed(BaseException):
+    """A SIGKILL at an exact point, as an exception no handler catches (save() re-raises it)."""
+
+
+def _kill_save_of(monkeypatch, manager) -> None:
+    def killed(*args, **kwargs):
+        raise _Killed
+
+    monkeypatch.setattr(manager, "save", killed)
+
+
+def _names(manager) -> list[str]:
+    return [p.name for p in manager.folders()]
+
+
+def _stack(tmp_path: Path) -> SeedStackTrainer:
+    return SeedStackTrainer(_cfg("ddpg", extra=["optim.buffer_size=1000"]), tmp_path / "job")
+
+
+def test_a_kill_between_two_seeds_saves_resumes_from_the_common_frame(tmp_path, monkeypatch):
+    stack = _stack(tmp_path)
+    stack.state.frames = 1000
+    stack.save_checkpoint()
+    stack.state.frames = 2000
+    _kill_save_of(monkeypatch, stack.checkpoints[1])  # killed after seed 0's save, before seed 1's
+    with pytest.raises(_Killed):
+        stack.save_checkpoint()
+    assert [len(_names(m)) for m in stack.checkpoints] == [2, 1]
+    again = _stack(tmp_path)
+    with pytest.warns(
+        CheckpointWarning, match=r"resumes from frame 1000.*seed 0 checkpoint-000000002000 \(seed"
+    ):
+        assert again.load_seed_checkpoints()["frame"] == 1000
+    # the retention: the resumed job is killed between the seeds' saves again; seed 0 now holds
+    # 2000-r1 and the abandoned 2000, and must still keep 1000, the last frame both seeds have
+    again.state.frames = 2000
+    _kill_save_of(monkeypatch, again.checkpoints[1])
+    with pytest.raises(_Killed):
+        again.save_checkpoint()
+    third = _stack(tmp_path)
+    with pytest.warns(CheckpointWarning, match=r"resumes from frame 1000"):
+        assert third.load_seed_checkpoints()["frame"] == 1000
+    third.state.frames = 2000
+    third.save_checkpoint()  # both seeds written: each keeps the job's last two common frames
+    assert _names(third.checkpoints[0]) == ["checkpoint-000000002000-r2", "checkpoint-000000001000"]
+    assert _names(third.checkpoints[1]) == ["checkpoint-000000002000", "checkpoint-000000001000"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", CheckpointWarning)  # nothing is passed over any more
+        assert _stack(tmp_path).load_seed_checkpoints()["checkpoint"] == "checkpoint-000000002000-r2"
+
+
+def test_a_kill_during_the_jobs_first_save_starts_it_again(tmp_path, monkeypatch):
+    stack = _stack(tmp_path)
+    stack.state.frames = 1000
+    _kill_save_of(monkeypatch, stack.checkpoints[1])
+    with pytest.raises(_Killed):
+        stack.save_checkpoint()
+    again = _stack(tmp_path)
+    with pytest.warns(CheckpointWarning, match=r"some seed has no checkpoint yet.*starts again from frame 0"):
+        assert again.load_seed_checkpoints() is None
+    again.state.frames = 1000
+    again.save_checkpoint()  # the abandoned checkpoint goes once both seeds have one
+    assert [_names(m) for m in again.checkpoints] == [
+        ["checkpoint-000000001000-r1"],
+        ["checkpoint-000000001000"],
+    ]
+
+
+def test_one_damaged_seed_checkpoint_falls_back_to_the_newest_common_frame(tmp_path):
+    stack = _stack(tmp_path)
+    for frames in (1000, 2000):
+        stack.state.frames = frames
+        stack.save_checkpoint()
+    damaged = stack.checkpoints[1].folders()[0] / "state.pt"
+    data = bytearray(damaged.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # same size: only the full check (SHA-256) finds it
+    damaged.write_bytes(bytes(data))
+    again = _stack(tmp_path)
+    with pytest.warns(CheckpointWarning) as caught:
+        assert again.load_seed_checkpoints()["frame"] == 1000
+    message = str(caught[0].message)
+    assert "seed 1 checkpoint-000000002000 (state.pt does not match its SHA-256" in message
+    assert "seed 0 checkpoint-000000002000 (seed(s) [1] have no valid checkpoint" in message
+    (stack.checkpoints[0].folders()[1] / "buffer.pt").write_bytes(b"x")  # and seed 0's 1000 too: none left
+    with pytest.raises(
+        CheckpointError, match=r"no frame at which every seed .* has a valid checkpoint"
+    ) as err:
+        _stack(tmp_path).load_seed_checkpoints()
+    assert "seed 0: checkpoint-000000002000 (valid), checkpoint-000000001000 (buffer.pt is 1 bytes" in str(
+        err.value
+    )

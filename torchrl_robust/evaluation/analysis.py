@@ -64,6 +64,7 @@ __all__ = [
     "SCORES",
     "StudyAnalysis",
     "analyse_study",
+    "check_complete",
     "checked_targets",
     "compare_paired",
     "gait_of",
@@ -95,14 +96,114 @@ GAIT_MIN_RETURN_PER_STEP = 2.0
 
 RunKey = tuple[str, int]  # (label, training seed)
 
+# how many incomplete runs, and missing cells of each, an error lists before it counts the rest
+_LISTED = 5
+
+
+def _run_name(row: Mapping[str, Any]) -> str:
+    """``"EAR-DDPG seed 1 (<run_dir>, job <job>)"``: what names a run in an error."""
+    where = [str(row[k]) if k == "run_dir" else f"job {row[k]}" for k in ("run_dir", "job") if row.get(k)]
+    return f"{row['label']} seed {row['seed']}" + (f" ({', '.join(where)})" if where else "")
+
+
+def _cell_name(kind: str, level: float, mass: float, friction: float) -> str:
+    """``"mass 1.5, friction 1, none"``, ``"mass 1, friction 1, vertex:0.1"``: a cell in an error."""
+    return f"mass {mass:g}, friction {friction:g}, " + (kind if kind == "none" else f"{kind}:{level:g}")
+
+
+def _cell_of(row: Mapping[str, Any]) -> tuple[str, float, float, float]:
+    return row["kind"], row["level"], row["mass"], row["friction"]
+
+
+def _check_finite(sweep: str, rows: Sequence[dict]) -> None:
+    """A ValueError naming the run and the cell of the first row whose mean return is NaN or infinite."""
+    for r in rows:
+        value = cell_mean(r)
+        if not math.isfinite(value):
+            raise ValueError(
+                f"{sweep}: {_run_name(r)} has a mean return of {value} in the cell "
+                f"{_cell_name(*_cell_of(r))} (returns {r.get('returns')}): a non-finite return cannot enter "
+                "a mean, a worst cell or a comparison. Evaluate the run on that cell again (its job with "
+                "resume=false), or correct its record."
+            )
+
+
+def check_complete(sweeps: Mapping[str, Sequence[dict]]) -> None:
+    """Refuses rows whose means would silently be over fewer cells or runs, naming the run and the cell.
+
+    Every run (``(label, seed)``) of any of the ``sweeps`` must have, in each sweep that has
+    rows, every cell (mass, friction, perturbation, level) some run of that sweep has, and
+    each cell's mean return must be finite. Otherwise a run's ``grid_mean`` or
+    ``worst_cell`` would be over the cells it happens to have, an algorithm's mean at a
+    cell (the body-mass table, the heatmaps, a paired condition) over the runs that happen
+    to have it, and a NaN would drop a run from some statistics and poison others.
+
+    Args:
+        sweeps: a name for each sweep (``"the mass × friction sweep"``) → its rows
+            (:func:`~.study.load_episodes`); a sweep without rows is not checked.
+
+    Raises:
+        ValueError: a run lacks cells (each such run and its missing cells are named), or a
+            cell's mean return is NaN or infinite (the run, the cell and its returns are named).
+
+    Examples:
+        >>> def row(seed, mass):
+        ...     return {"label": "DDPG", "seed": seed, "kind": "none", "level": 0.0, "mass": mass,
+        ...             "friction": 1.0, "returns": [1.0]}
+        >>> check_complete({"the grid": [row(0, 0.5), row(0, 1.0), row(1, 0.5), row(1, 1.0)]})
+        >>> try:
+        ...     check_complete({"the grid": [row(0, 0.5), row(0, 1.0), row(1, 0.5)]})
+        ... except ValueError as err:
+        ...     print(str(err).split(":")[:2])
+        ['the grid', " DDPG seed 1 lacks 1 of the sweep's 2 cells (mass 1, friction 1, none)"]
+    """
+    runs: dict[RunKey, Mapping[str, Any]] = {}
+    for rows in sweeps.values():
+        for r in rows:
+            runs.setdefault((r["label"], r["seed"]), r)
+    for sweep, rows in sweeps.items():
+        if not rows:
+            continue
+        _check_finite(sweep, rows)
+        have: dict[RunKey, set] = defaultdict(set)
+        for r in rows:
+            have[(r["label"], r["seed"])].add(_cell_of(r))
+        cells = set().union(*have.values())
+        short = [(key, sorted(cells - have[key])) for key in sorted(runs) if have[key] != cells]
+        if not short:
+            continue
+        listed = [
+            f"{_run_name(runs[key])} lacks {len(missing)} of the sweep's {len(cells)} cells ("
+            + "; ".join(_cell_name(*c) for c in missing[:_LISTED])
+            + (f"; and {len(missing) - _LISTED} more" if len(missing) > _LISTED else "")
+            + ")"
+            for key, missing in short[:_LISTED]
+        ]
+        more = f", and {len(short) - _LISTED} more runs lack cells" if len(short) > _LISTED else ""
+        raise ValueError(
+            f"{sweep}: " + ", ".join(listed) + f"{more}: another run of the sweep has each of them, so the "
+            "scores and per-cell means would be over fewer cells or runs than they say. Evaluate every run "
+            "on the sweep's whole grid (rerun the job with the same grid.* overrides as the others: the "
+            "runs evaluated are reused), or leave the run out of the sweep."
+        )
+
 
 def run_scores(episodes: Sequence[dict], actions: Sequence[dict] = ()) -> dict[RunKey, dict[str, float]]:
     """``(label, training seed)`` → the :data:`SCORES` of that run (NaN where a sweep lacks the cell).
 
+    A score is NaN where no run has its cell (no action sweep, or no ``vertex`` at the
+    training α): every run must have every cell of each sweep given, with finite returns
+    (:func:`check_complete`), so no score is over fewer cells than another's.
+
     Args:
         episodes: rows of the mass × friction sweep (:func:`~.study.load_episodes`).
         actions: rows of the action-perturbation sweep, for ``nominal`` and ``attacked``.
+
+    Raises:
+        ValueError: a run lacks a cell another run of its sweep has, or a cell's mean
+            return is not finite (:func:`check_complete` names the run and the cell).
     """
+    check_complete({"the mass × friction sweep": episodes, "the action-perturbation sweep": actions})
     nan = float("nan")
     cells: dict[RunKey, dict[tuple[float, float], float]] = defaultdict(dict)
     for r in episodes:
@@ -199,23 +300,44 @@ def compare_paired(
     A condition is a (cell, episode seed) pair when every row involved keeps its episodes'
     returns, else a cell (a record rebuilt from cell means has no episodes; mixing the two
     units would weight runs unevenly). Each algorithm's return in a condition is the mean
-    over its training runs; only the conditions both algorithms were evaluated on are used.
-    Under :data:`MIN_PAIRED_CONDITIONS` shared conditions there is no verdict
-    (``significant`` is ``None``). ``None`` when they share no condition.
+    over its training runs; only the conditions both algorithms were evaluated on are used,
+    and each of those must be had by every run of both (else one side's mean there would be
+    over fewer runs than at the others). Under :data:`MIN_PAIRED_CONDITIONS` shared
+    conditions there is no verdict (``significant`` is ``None``). ``None`` when they share no
+    condition.
+
+    Raises:
+        ValueError: a run lacks a shared condition its algorithm's other runs have, or a cell's
+            mean return is not finite (the run and the condition are named).
     """
     rows = [r for r in episodes if r["label"] in (first, second) and r["kind"] == kind]
+    _check_finite(f"compare_paired({first!r}, {second!r}, kind={kind!r})", rows)
     by_episode = all(r.get("returns") is not None for r in rows)
     per: dict[str, dict[tuple, list[float]]] = {first: defaultdict(list), second: defaultdict(list)}
+    had: dict[tuple, set[int]] = defaultdict(set)  # (label, condition) → the seeds of the runs that have it
     for r in rows:
         cell = (r["mass"], r["friction"], r["level"])
         if by_episode:
             for s, ret in zip(r["episode_seeds"], r["returns"], strict=True):
                 per[r["label"]][(*cell, s)].append(ret)
+                had[(r["label"], (*cell, s))].add(r["seed"])
         else:
             per[r["label"]][cell].append(cell_mean(r))
+            had[(r["label"], cell)].add(r["seed"])
     shared = sorted(set(per[first]) & set(per[second]))
     if not shared:
         return None
+    for label in (first, second):
+        runs = {r["seed"]: r for r in rows if r["label"] == label}
+        for c in shared:
+            if missing := sorted(set(runs) - had[(label, c)]):
+                where = _cell_name(kind, c[2], c[0], c[1]) + (f", episode seed {c[3]}" if by_episode else "")
+                raise ValueError(
+                    f"compare_paired({first!r}, {second!r}, kind={kind!r}): {_run_name(runs[missing[0]])}"
+                    + (f" (and {len(missing) - 1} more of its runs)" if len(missing) > 1 else "")
+                    + f" has no {where}, which the other runs of {label} have: {label}'s mean there would be "
+                    "over fewer runs. Evaluate every run on the same grid and episode seeds."
+                )
     a = torch.tensor([sum(per[first][c]) / len(per[first][c]) for c in shared], dtype=torch.float64)
     b = torch.tensor([sum(per[second][c]) / len(per[second][c]) for c in shared], dtype=torch.float64)
     out = paired_comparison(
@@ -465,12 +587,18 @@ def grid_aggregates(
     """The rliable aggregates per algorithm over its runs × the mass × friction cells every run has.
 
     Each run's score on a cell is its mean episode return there; the tasks are the cells
-    that every run of every algorithm was evaluated on (so the matrices line up). Returns
+    that every run of every algorithm was evaluated on (so the matrices line up; the report's
+    rows have every cell for every run, :func:`check_complete`). Returns
     ``(aggregates, profiles)``: label → :func:`~.stats.aggregate_intervals`, and
     ``{"tau": [...], label: {"fraction", "ci_low", "ci_high"}}``
     (:func:`~.stats.performance_profiles`) at ``num_taus`` return thresholds from 0 to the
     highest score. Both empty without such cells.
+
+    Raises:
+        ValueError: a cell's mean return is NaN or infinite (the run and the cell are named).
     """
+    # rliable refuses a NaN score without saying whose: name the run and the cell first
+    _check_finite("grid_aggregates", [r for r in episodes if r["kind"] == "none" and r["label"] in labels])
     present: dict[tuple, set] = defaultdict(set)
     runs = {(r["label"], r["seed"]) for r in episodes if r["kind"] == "none" and r["label"] in labels}
     for r in episodes:

@@ -68,8 +68,8 @@ from torchrl_robust.config import (
 )
 from torchrl_robust.envs.mujoco_params import set_mujoco_scales
 from torchrl_robust.evaluation.stats import mean_ci
-from torchrl_robust.evaluation.sweep import EvaluationWarning
-from torchrl_robust.trainers.checkpoint import CheckpointManager, run_complete
+from torchrl_robust.evaluation.sweep import EvaluationWarning, read_result
+from torchrl_robust.trainers.checkpoint import CheckpointError, CheckpointManager, run_complete
 from torchrl_robust.trainers.evaluation import Episode, attack_drop, critic_calibration
 from torchrl_robust.trainers.factories import mix_transform
 from torchrl_robust.trainers.runs import load_run
@@ -79,6 +79,7 @@ __all__ = [
     "Cell",
     "config_id",
     "evaluate_grid",
+    "evaluated_checkpoint",
     "first_episodes",
     "load_run",
     "parse_perturbation",
@@ -317,6 +318,39 @@ def _judge_checks(
     }
 
 
+def evaluated_checkpoint(run_dir: str | Path) -> tuple[int, bool]:
+    """``(frames, complete)`` of the checkpoint a run is evaluated at: its newest valid one.
+
+    ``complete`` says the run finished (a complete ``result.json``). A finished run is only
+    evaluated at the checkpoint it finished at: when its final checkpoint is damaged or gone,
+    :class:`~torchrl_robust.trainers.checkpoint.CheckpointManager` falls back to an earlier
+    one, whose policy is not the finished run's, so that is an error rather than a run
+    reported as finished at fewer frames than its ``result.json`` says.
+
+    Raises:
+        FileNotFoundError: the run has no checkpoint.
+        CheckpointError: its checkpoints are all damaged, or its ``result.json`` says it finished
+            at other frames than its newest valid checkpoint's (the message names both).
+    """
+    run_dir = Path(run_dir)
+    loaded = CheckpointManager(run_dir / "checkpoints").load()
+    if loaded is None:
+        raise FileNotFoundError(f"{run_dir} has no checkpoint to evaluate (checkpoints/ holds none).")
+    frames, complete = int(loaded[0]["run_state"]["frames"]), run_complete(run_dir)
+    # a result.json written before it held frames cannot be checked: such runs kept every checkpoint
+    final = (read_result(run_dir) or {}).get("frames") if complete else None
+    if final is not None and int(final) != frames:
+        raise CheckpointError(
+            f"{run_dir} finished at {int(final):,} frames (result.json), but its newest valid checkpoint, "
+            f"{loaded[1].name}, is at {frames:,}: the final checkpoint is damaged or missing (see the "
+            "CheckpointWarning naming it), and an earlier checkpoint is not the finished run. Restore the "
+            "run's checkpoints from a copy (a record made with python -m torchrl_robust.evaluation.record "
+            "holds the final one); or, to evaluate the earlier checkpoint as an unfinished run, move "
+            "result.json aside."
+        )
+    return frames, complete
+
+
 def _load_judge(judge: str | Path, cfg: Config) -> Config:
     """The judge run's config, after checking its critic can judge a run trained with ``cfg``."""
     from omegaconf import OmegaConf
@@ -328,6 +362,10 @@ def _load_judge(judge: str | Path, cfg: Config) -> Config:
         raise ValueError(
             f"grid.judge={str(judge)!r} is not a finished run: a judge must be a fixed, finished critic."
         )
+    try:  # a finished judge whose final checkpoint is damaged would judge with an earlier critic
+        evaluated_checkpoint(judge)
+    except CheckpointError as err:
+        raise ValueError(f"grid.judge={str(judge)!r} cannot judge: {err}") from err
     judge_cfg = to_config(OmegaConf.load(judge / "config.yaml"))
     if judge_cfg.env.name != cfg.env.name:
         raise ValueError(
@@ -394,9 +432,11 @@ def evaluate_grid(
 
     Raises:
         FileNotFoundError: ``run_dir`` (or ``judge``) has no ``config.yaml`` or no checkpoint.
-        CheckpointError: its checkpoints are all damaged.
-        ValueError: ``judge_vertex`` cells without a ``judge``, or a judge that is unfinished,
-            of another env, or with obs_norm on either side.
+        CheckpointError: its checkpoints are all damaged, or the run finished but its newest valid
+            checkpoint is not the final one (:func:`evaluated_checkpoint`).
+        ValueError: ``judge_vertex`` cells without a ``judge``, or a judge that is unfinished
+            (or finished with a damaged final checkpoint), of another env, or with obs_norm on
+            either side.
     """
     from omegaconf import OmegaConf
 
@@ -413,11 +453,9 @@ def evaluate_grid(
     if any(c.kind == "judge_vertex" for c in cells) and judge is None:
         raise ValueError("judge_vertex cells need a judge critic: pass judge=<a finished run folder>.")
     judge_cfg = None if judge is None else _load_judge(judge, cfg)
-    # in this process, before any worker starts: a run without a valid checkpoint fails here
-    loaded = CheckpointManager(run_dir / "checkpoints").load()
-    if loaded is None:
-        raise FileNotFoundError(f"{run_dir} has no checkpoint to evaluate (checkpoints/ holds none).")
-    frames, complete = int(loaded[0]["run_state"]["frames"]), run_complete(run_dir)
+    # in this process, before any worker starts: a run without a valid checkpoint fails here, and so
+    # does a finished run whose final checkpoint is damaged
+    frames, complete = evaluated_checkpoint(run_dir)
     if not complete:
         warnings.warn(
             f"{run_dir} is unfinished (a checkpoint at {frames:,} of {cfg.train.total_frames:,} frames, no "

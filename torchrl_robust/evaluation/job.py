@@ -2,9 +2,13 @@
 
 Each run is evaluated on its own: one that cannot be (no checkpoint yet, a damaged
 ``state.pt``) becomes a ``failed`` entry with its error, and the others are still
-evaluated and written. Each run gets a ``status`` (:data:`~.sweep.RUN_STATUSES`): an
-unfinished run is ``unfinished`` (left out of means unless ``grid.allow_incomplete``), and
-two copies of the same run config are never two seeds (:func:`~.sweep.mark_duplicates`).
+evaluated and written; the job then ends with an :class:`EvaluationJobError` naming the
+failed runs, so that ``run.py`` exits non-zero. Each run gets a ``status``
+(:data:`~.sweep.RUN_STATUSES`): an unfinished run is ``unfinished`` (left out of means
+unless ``grid.allow_incomplete``), and two copies of the same run config are never two
+seeds (:func:`~.sweep.mark_duplicates`). The job's output folder is locked
+(:class:`~torchrl_robust.trainers.lock.RunLock`) while it runs: a second job into the same
+folder exits at once, naming the first one's pid.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from torchrl_robust.config import Config, validate_config
-from torchrl_robust.evaluation.grid import evaluate_grid
+from torchrl_robust.evaluation.grid import evaluate_grid, evaluated_checkpoint
 from torchrl_robust.evaluation.sweep import (
     GRID_FILE,
     RUN_CHECKS,
@@ -30,8 +34,10 @@ from torchrl_robust.evaluation.sweep import (
     mark_duplicates,
     read_grid,
 )
+from torchrl_robust.trainers.checkpoint import CheckpointError
+from torchrl_robust.trainers.lock import RunLock, RunLockedError
 
-__all__ = ["GRID_COLUMNS", "PROGRESS_FILE", "find_runs", "run_grid_job"]
+__all__ = ["GRID_COLUMNS", "PROGRESS_FILE", "EvaluationJobError", "find_runs", "run_grid_job"]
 
 # the runs a job has finished so far, rewritten after each: an interrupted job (a lost machine, the end of a
 # session) resumes from it; never read as the job's result, which is grid.json alone
@@ -40,6 +46,20 @@ PROGRESS_FILE = "grid.partial.json"
 GRID_COLUMNS = ["status", "algo", "alpha", "seed", "env", "complete", "frames", "mass", "friction", "kind",
                 "level", "return_mean", "return_std", "ci_low", "ci_high", "episodes", *RUN_CHECKS, "run_dir",
                 "error"]  # fmt: skip
+
+
+class EvaluationJobError(RuntimeError):
+    """Some runs of an evaluation job failed; ``grid.json`` and ``grid.csv`` were written with all of them.
+
+    Attributes:
+        payload: what :func:`run_grid_job` would have returned (every run, the failed ones
+            with their ``error``).
+        failed: the failed runs' info (``run_dir``, ``error``, ...).
+    """
+
+    def __init__(self, message: str, payload: dict[str, Any], failed: list[dict[str, Any]]) -> None:
+        super().__init__(message)
+        self.payload, self.failed = payload, failed
 
 
 def find_runs(path: str | Path) -> list[Path]:
@@ -71,24 +91,31 @@ def _grid_request(cfg: Config) -> dict[str, Any]:
     # checked once here rather than failing every run of the job; the judge's checkpoint is part of
     # the request, so a judge trained further (or again) is never answered by the old results
     judge = Path(g.judge)
-    state = _checkpoint_state(judge) if (judge / "config.yaml").exists() else None
+    state, why = None, "no config.yaml"
+    if (judge / "config.yaml").exists():
+        try:
+            state, why = evaluated_checkpoint(judge), "no complete result.json"
+        except (FileNotFoundError, CheckpointError) as err:
+            why = str(err)
     if state is None or not state[1]:
         raise ValueError(
             f"grid.judge={str(judge)!r} is not a finished run with a checkpoint (config.yaml, checkpoints/ "
-            "and a complete result.json): a judge must be a fixed, finished critic."
+            f"and a complete result.json; here: {why}): a judge must be a fixed, finished critic."
         )
     return {**request, "judge": str(judge), "judge_frames": state[0]}
 
 
 def _checkpoint_state(run_dir: Path) -> tuple[int, bool] | None:
-    """``(frames, complete)`` of the checkpoint a run would be evaluated at; ``None`` if none loads."""
-    from torchrl_robust.trainers.checkpoint import CheckpointError, CheckpointManager, run_complete
+    """``(frames, complete)`` of the checkpoint a run would be evaluated at; ``None`` if it cannot be.
 
+    ``None`` also for a finished run whose final checkpoint is damaged
+    (:func:`~.grid.evaluated_checkpoint`): its earlier results are not reused, and evaluating
+    it again makes it a ``failed`` entry.
+    """
     try:
-        loaded = CheckpointManager(run_dir / "checkpoints").load()
-    except CheckpointError:
+        return evaluated_checkpoint(run_dir)
+    except (FileNotFoundError, CheckpointError):
         return None
-    return None if loaded is None else (int(loaded[0]["run_state"]["frames"]), run_complete(run_dir))
 
 
 def _reusable(out_dir: Path, checkpoint: str, request: dict) -> dict[str, tuple[dict, bool]]:
@@ -148,6 +175,24 @@ def _write_csv(path: Path, runs: list[dict]) -> None:
                 writer.writerow({**run["run"], **row})
 
 
+def _lock(out_dir: Path) -> RunLock:
+    """The job folder's lock, taken; a folder another live job holds is an error naming that job."""
+    lock = RunLock(out_dir)
+    try:
+        return lock.acquire()
+    except RunLockedError:
+        info = lock.holder()
+        pid, host = info.get("pid", "?"), info.get("host", "?")
+        command = f" ({' '.join(map(str, info['argv']))})" if info.get("argv") else ""
+        raise RunLockedError(
+            f"{out_dir} is in use by another evaluation job, pid {pid} on host {host}, started "
+            f"{info.get('started', '?')}{command}: two jobs writing one folder would overwrite each "
+            f"other's grid.json. Wait for it to finish (rerunning then reuses its results) or stop it "
+            f"(kill {pid} on {host}), or give this job another folder (hydra.run.dir=..., or "
+            "hydra.sweep.dir=... for a multirun)."
+        ) from None
+
+
 def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     """Evaluates every run under ``cfg.checkpoint`` on ``cfg.grid``; writes ``grid.json`` and ``grid.csv``.
 
@@ -155,7 +200,15 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     others are evaluated. Every entry has a ``status``: ``ok``, ``unfinished`` (the run
     did not finish and ``grid.allow_incomplete`` is false), ``duplicate`` (the same run
     config as another run of the job, which is kept: see :func:`~.sweep.mark_duplicates`)
-    or ``failed``.
+    or ``failed``. Where some run failed, the job ends with :class:`EvaluationJobError`
+    once both files are written (so ``run.py`` exits non-zero, and a multirun lists the
+    job as failed); its ``payload`` is what would have been returned.
+
+    ``out_dir`` is locked while the job runs (``run.lock``, the training runs' lock):
+    a second job into the same folder raises
+    :class:`~torchrl_robust.trainers.lock.RunLockedError` naming the first one's pid before
+    it reads or writes anything there. A multirun's jobs each write their own job folder, so
+    they never wait on each other.
 
     With ``cfg.resume`` (the default), a run whose entry in the job folder's earlier
     ``grid.json`` answers the same grid on the same checkpoint (same frames, same
@@ -165,10 +218,34 @@ def run_grid_job(cfg: Config, out_dir: str | Path) -> dict[str, Any]:
     the same ``hydra.sweep.dir`` only does what did not finish, failed runs included.
     Within a job, each evaluated run is saved at once to :data:`PROGRESS_FILE`, so a job
     killed on its sixth run resumes at its sixth; ``grid.json``, written last, replaces it.
+
+    Raises:
+        EvaluationJobError: some run failed (after ``grid.json`` and ``grid.csv`` are written).
+        RunLockedError: another live job holds ``out_dir``.
     """
     validate_config(cfg)  # a bad grid fails once, here, not once per run
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    lock = _lock(out_dir)  # creates the folder
+    try:
+        payload = _run_grid_job(cfg, out_dir)
+    finally:
+        lock.release()
+    failed = [r["run"] for r in payload["runs"] if r["run"]["status"] == "failed"]
+    if failed:
+        # the same rule as a job that crashes: the command fails, and the files hold everything
+        raise EvaluationJobError(
+            f"{len(failed)} of {len(payload['runs'])} run(s) under checkpoint={cfg.checkpoint} could not be "
+            f"evaluated; {out_dir / GRID_FILE} and grid.csv hold every run, these with their error: "
+            + "; ".join(f"{r['run_dir']}: {str(r.get('error')).rstrip('.')}" for r in failed)
+            + ". Fix them and rerun the same command: the runs evaluated are reused.",
+            payload,
+            failed,
+        )
+    return payload
+
+
+def _run_grid_job(cfg: Config, out_dir: Path) -> dict[str, Any]:
+    """:func:`run_grid_job` in its locked folder: evaluates, writes, returns the payload."""
     g = cfg.grid
     request = _grid_request(cfg)
     run_dirs = find_runs(cfg.checkpoint)

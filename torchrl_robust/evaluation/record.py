@@ -40,8 +40,8 @@ from pathlib import Path
 
 import yaml
 
-from torchrl_robust.evaluation.sweep import GRID_FILE, RESULT_FILE, job_dirs, run_dirs_of
-from torchrl_robust.trainers.checkpoint import CheckpointManager, run_complete
+from torchrl_robust.evaluation.sweep import GRID_FILE, RESULT_FILE, job_dirs, read_result, run_dirs_of
+from torchrl_robust.trainers.checkpoint import CheckpointError, CheckpointManager, run_complete
 
 __all__ = ["EVAL_FILES", "SLIM_STATE_KEYS", "TRAIN_FILES", "main", "record_sweep"]
 
@@ -68,6 +68,18 @@ def _write_overrides(path: Path, overrides: list[str]) -> None:
 
 def _record_job(job: Path, dest: Path, training: bool, overrides: list[str] | None = None) -> None:
     """Copies one job (or one seed's run folder, with ``overrides`` as its own) into ``dest``."""
+    loaded = None
+    if training:  # checked before anything is written: a refused run leaves no temporary folder
+        loaded = CheckpointManager(job / "checkpoints").load()
+        if loaded is None:
+            raise FileNotFoundError(f"{job} is marked complete but has no checkpoint to record.")
+        frames, final = loaded[0]["run_state"]["frames"], (read_result(job) or {}).get("frames")
+        if final is not None and int(final) != int(frames):  # an earlier checkpoint is not the finished run
+            raise CheckpointError(
+                f"{job} finished at {int(final):,} frames (result.json), but its newest valid checkpoint, "
+                f"{loaded[1].name}, is at {int(frames):,}: the final checkpoint is damaged or missing. "
+                "Restore it from a copy before recording the run."
+            )
     tmp = dest.with_name(f".{dest.name}.tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     for name in TRAIN_FILES if training else EVAL_FILES:
@@ -76,10 +88,7 @@ def _record_job(job: Path, dest: Path, training: bool, overrides: list[str] | No
             shutil.copyfile(job / name, tmp / name)
     if overrides is not None:
         _write_overrides(tmp / ".hydra" / "overrides.yaml", overrides)
-    if training:
-        loaded = CheckpointManager(job / "checkpoints").load()
-        if loaded is None:
-            raise FileNotFoundError(f"{job} is marked complete but has no checkpoint to record.")
+    if loaded is not None:
         state, path = loaded
         slim = {k: state[k] for k in SLIM_STATE_KEYS if k in state}
         # through the manager: a manifest, so the slim checkpoint is verified when loaded

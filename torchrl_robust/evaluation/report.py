@@ -118,6 +118,11 @@ def write_report(
             machine (:func:`~.cost.same_vm_cost`), shown beside the runs' own training cost.
         budget_targets: differences a bigger study should detect; each planned comparison
             gets the runs a side that takes (:func:`~.analysis.planned_comparisons`).
+
+    Raises:
+        ValueError: ``out_dir`` is an input; or, before anything is written, a run lacks a
+            cell another run of its sweep has, or a cell's mean return is not finite (the run
+            and the cell are named: :func:`~.analysis.check_complete`).
     """
     out = Path(out_dir)
     sweeps = {"training": train_dir, "mass_friction": grid_dir, "action_perturbation": actions_dir}
@@ -131,14 +136,11 @@ def write_report(
     template_text = None if template is None else Path(template).read_text()
     if template_text is not None:
         check_template(template_text)  # before anything is written
-    out.mkdir(parents=True, exist_ok=True)
-    for name, sweep in sweeps.items():
-        if sweep is not None:
-            write_summary_csv(collect_rows(sweep), out / f"summary_{name}.csv")
-
     training = load_training(train_dir)
     episodes = load_episodes(grid_dir)
     actions = load_episodes(actions_dir) if actions_dir is not None else []
+    # before anything is written: records the statistics refuse (a run without some cell, a NaN
+    # return) leave no half-made report
     analysis = analyse_study(
         training,
         episodes,
@@ -151,6 +153,10 @@ def write_report(
     )
     markdown = render_markdown(analysis, template_text)
 
+    out.mkdir(parents=True, exist_ok=True)
+    for name, sweep in sweeps.items():
+        if sweep is not None:
+            write_summary_csv(collect_rows(sweep), out / f"summary_{name}.csv")
     drawn = _plots(out, analysis) if plots else []
     payload = {
         "sweeps": {k: None if v is None else str(v) for k, v in sweeps.items()},

@@ -304,9 +304,13 @@ def _score_matrices(scores: dict[str, Sequence[Sequence[float]]]) -> dict[str, n
     out = {}
     for name, rows in scores.items():
         m = np.asarray(rows, dtype=np.float64)
-        if m.ndim != 2 or m.shape[0] < 1 or m.shape[1] < 1 or np.isnan(m).any():
+        if m.ndim != 2 or m.shape[0] < 1 or m.shape[1] < 1:
+            raise ValueError(f"scores[{name!r}] must be a runs × tasks matrix of numbers, got {m.shape}.")
+        if np.isnan(m).any():  # which entry: the caller maps it back to its run and task
+            run, task = (int(i) for i in np.argwhere(np.isnan(m))[0])
             raise ValueError(
-                f"scores[{name!r}] must be a runs × tasks matrix of numbers without NaN, got shape {m.shape}."
+                f"scores[{name!r}][{run}][{task}] (run {run}, task {task} of a {m.shape[0]} × {m.shape[1]} "
+                "matrix) is NaN: give every run a number on every task, or leave the run out."
             )
         out[name] = m
     return out

@@ -14,6 +14,8 @@ from __future__ import annotations
 import csv
 import json
 import os
+import warnings
+from collections import defaultdict
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -22,6 +24,7 @@ from torchrl_robust.algorithms import label_of
 from torchrl_robust.evaluation.stats import mean_ci
 from torchrl_robust.evaluation.sweep import (
     RUN_CHECKS,
+    EvaluationWarning,
     evaluation_records,
     job_dirs,
     read_job_status,
@@ -93,8 +96,38 @@ _CELL_FIELDS = ("status", "algo", "alpha", "seed", "env", "mass", "friction", "l
                 "run_dir")  # fmt: skip
 
 
+def _lacks(missing: list[tuple], total: int) -> str:
+    """``"lacks 1 of the sweep's 6 cells (mass 1.5, friction 1, none)"``, the first five cells named."""
+
+    def cell(c: tuple) -> str:
+        kind, level, mass, friction = c
+        return f"mass {mass:g}, friction {friction:g}, " + (kind if kind == "none" else f"{kind}:{level:g}")
+
+    more = "; ..." if len(missing) > 5 else ""
+    return f"lacks {len(missing)} of the sweep's {total} cells ({'; '.join(map(cell, missing[:5]))}{more})"
+
+
+def _partial_runs(records: list[dict[str, Any]]) -> dict[str, tuple[list[tuple], int]]:
+    """``run_dir`` → (the cells it lacks, the sweep's cell count) for each ``ok`` run without every cell.
+
+    The sweep's cells are those some ``ok`` run of it was evaluated on (a run's cells may come
+    from several jobs).
+    """
+    have: dict[str, set] = defaultdict(set)
+    for rec in records:
+        if rec["status"] == "ok" and "kind" in rec:
+            have[rec["run_dir"]].add((rec["kind"], rec["level"], rec["mass"], rec["friction"]))
+    cells = set().union(*have.values())
+    return {run: (sorted(cells - got), len(cells)) for run, got in have.items() if got != cells}
+
+
 def _why_excluded(record: dict[str, Any]) -> str | None:
     status = record.get("status")
+    if status == "partial":
+        return (
+            f"partial: {_lacks(*record['missing_cells'])}, which other runs have: left out of the means, so "
+            "that every cell's mean is over the same runs; evaluate it on the whole grid"
+        )
     if status == "duplicate":
         return f"duplicate of {record.get('duplicate_of')} (the same run config; that one is counted)"
     if status == "unfinished":
@@ -160,10 +193,25 @@ def collect_rows(sweep_dir: str | Path) -> list[dict[str, Any]]:
     An evaluated run's rows carry its ``status`` (``ok``, ``unfinished``, ``duplicate``
     across the whole sweep, ``failed``: :func:`~torchrl_robust.evaluation.sweep.evaluation_records`),
     ``complete``, ``frames`` and its checks (:data:`~torchrl_robust.evaluation.sweep.RUN_CHECKS`);
-    ``error`` says why a row is left out of the means.
+    ``error`` says why a row is left out of the means. An ``ok`` run that lacks a cell some
+    other ``ok`` run of the sweep has (a job evaluated on a smaller grid, one not finished
+    yet) is ``partial``, with an :class:`~.sweep.EvaluationWarning` naming it and the cells:
+    averaged in, it would make the means of the cells it has over more runs than those of
+    the cells it lacks (a heatmap of unlike cells).
     """
+    records = evaluation_records(sweep_dir)
+    partial = _partial_runs(records)
+    for run_dir, (missing, total) in partial.items():
+        warnings.warn(
+            f"{run_dir} {_lacks(missing, total)} that other runs of {sweep_dir} have: it is marked partial "
+            "and left out of the summary's means and plots. Evaluate it on the sweep's whole grid.",
+            EvaluationWarning,
+            stacklevel=2,
+        )
     by_job: dict[str, list[dict[str, Any]]] = {}
-    for rec in evaluation_records(sweep_dir):
+    for rec in records:
+        if rec["status"] == "ok" and rec["run_dir"] in partial:
+            rec = {**rec, "status": "partial", "missing_cells": partial[rec["run_dir"]]}
         by_job.setdefault(rec["job"], []).append(rec)
     return [row for job in job_dirs(sweep_dir) for row in _rows_of_job(job, by_job.get(job.name))]
 
@@ -241,8 +289,8 @@ def write_summary(
     sweep_dir = Path(sweep_dir)
     rows = collect_rows(sweep_dir)
     write_summary_csv(rows, sweep_dir / "summary.csv")
-    # an unfinished or duplicate run was evaluated: its job did not fail, the run is left out
-    excluded = ("unfinished", "duplicate")
+    # an unfinished, duplicate or partial run was evaluated: its job did not fail, the run is left out
+    excluded = ("unfinished", "duplicate", "partial")
     failed = sorted({r["job"] for r in rows if r["status"] != "ok" and r["status"] not in excluded})
     left_out = sorted({(r["job"], r["run_dir"], r["status"]) for r in rows if r["status"] in excluded})
     payload = {

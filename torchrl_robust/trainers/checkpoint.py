@@ -6,17 +6,25 @@ Layout: ``<root>/checkpoint-<frames>[-r<n>]/{state.pt, buffer.pt, manifest.json}
 - **Atomic.** A checkpoint is written under a temporary name, every file and the folder are
   fsynced, ``manifest.json`` (each file's size and SHA-256) is written last, the folder is
   renamed, and only then is ``latest`` replaced (``os.replace``, then the folder is fsynced). A
-  kill or power cut at any moment leaves the previous checkpoints intact.
-- **Verified.** :meth:`CheckpointManager.load` checks the manifest before it reads a file. A
-  checkpoint that fails (a truncated ``state.pt``, a damaged buffer, a missing file) is skipped
-  with a :class:`CheckpointWarning` naming it and the reason, and the newest valid one of the
-  last ``keep`` (default 2) is loaded; with none valid, a :class:`CheckpointError` lists them all.
+  kill or power cut at any moment leaves the previous checkpoints intact; a kill between the
+  rename and the pointer swap leaves a complete folder newer than ``latest``, which is used
+  (folders are ordered by frames and revision; ``latest`` is the record, not the authority).
+- **Verified.** :meth:`CheckpointManager.load` checks the manifest before it reads a file, and
+  reads only files the manifest lists (a file left out of it is never read unchecked; a
+  manifest naming a path outside its folder is refused). A checkpoint that fails (a truncated
+  ``state.pt``, a damaged buffer, a missing or unlisted file; for a resume, no replay buffer)
+  is skipped with a :class:`CheckpointWarning` naming it and the reason, and the newest valid
+  one of the last ``keep`` (default 2) is loaded; with none valid, a :class:`CheckpointError`
+  lists them all.
 - **No code runs on load.** Every file is read with ``torch.load(weights_only=True)``: the RNG
   states are stored as tensors and plain types (:func:`get_rng_state`), so nothing else is
   needed, and a crafted pickle is refused. Checkpoints written before this format (no
   manifest, numpy objects in the RNG state, a TorchRL ``buffer/`` dump whose ``prefetch.pkl``
   is a plain pickle) are refused with a message naming the one-off converter,
-  ``python -m torchrl_robust.trainers.checkpoint --upgrade <run dir>``.
+  ``python -m torchrl_robust.trainers.checkpoint --upgrade <run dir>``. The converter never
+  drops a file it cannot convert: a current-format checkpoint that only lost its manifest is
+  re-manifested once its files pass their own checks (safe load, zip CRC-32), and a folder
+  holding anything else it does not know is refused, naming the file, with nothing changed.
 - **Small.** Only the filled rows of a ``TensorStorage`` buffer are saved (TorchRL's
   ``ReplayBuffer.dumps`` writes the whole capacity: 95 MB for 1,000 Hopper frames in a 5e5
   buffer), with the writer's cursor and the sampler's state; loading restores the same capacity.
@@ -37,7 +45,8 @@ import re
 import shutil
 import sys
 import warnings
-from collections.abc import Iterator
+import zipfile
+from collections.abc import Collection, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -52,9 +61,11 @@ __all__ = [
     "CheckpointError",
     "CheckpointManager",
     "CheckpointWarning",
+    "checkpoint_frames",
     "get_rng_state",
     "load_buffer",
     "main",
+    "read_result",
     "run_complete",
     "save_buffer",
     "set_rng_state",
@@ -75,19 +86,66 @@ class CheckpointError(RuntimeError):
 
 
 class CheckpointWarning(UserWarning):
-    """A checkpoint was skipped (the message names it and why) and an older one loaded instead."""
+    """Something on disk could not be used and was worked around; the message names it and how.
+
+    A checkpoint skipped for an older one, a seed-stacked job resumed from an older common
+    frame, a buffer-less resume that was asked for, a torn ``result.json`` rebuilt.
+    """
+
+
+RESULT_FILE = "result.json"
+
+
+def read_result(run_dir: str | os.PathLike) -> dict[str, Any] | None:
+    """A run's ``result.json``, or ``None`` when it has none or it is unreadable.
+
+    An unreadable one (empty or torn: a power cut before its write reached the disk, a full
+    disk, a copy cut short) warns with a :class:`CheckpointWarning` naming it and counts as
+    missing, so the training command rebuilds it from the run's final checkpoint (which holds
+    the final evaluation) instead of failing on a ``JSONDecodeError``.
+
+    Examples:
+        >>> import tempfile
+        >>> run = Path(tempfile.mkdtemp())
+        >>> _ = (run / "result.json").write_text('{"status": "comp')
+        >>> with warnings.catch_warnings(record=True) as caught:
+        ...     warnings.simplefilter("always")
+        ...     read_result(run), "result.json is unreadable" in str(caught[0].message)
+        (None, True)
+    """
+    path = Path(run_dir) / RESULT_FILE
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        return None
+    try:
+        result = json.loads(raw.decode())
+        if not isinstance(result, dict):
+            raise ValueError(f"a JSON {type(result).__name__}, not an object")
+    except ValueError as err:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        warnings.warn(
+            f"{path} is unreadable ({len(raw)} bytes: {err}); it counts as missing: the training command "
+            "rebuilds it from the run's final checkpoint, which holds the final evaluation (nothing is "
+            "trained or evaluated again).",
+            CheckpointWarning,
+            stacklevel=2,
+        )
+        return None
+    return result
 
 
 def run_complete(run_dir: str | os.PathLike) -> bool:
     """Whether a training run finished: its ``result.json`` (written last) says ``complete``.
+
+    An unreadable ``result.json`` is not complete (:func:`read_result` warns about it).
 
     Examples:
         >>> import tempfile
         >>> run_complete(tempfile.mkdtemp())
         False
     """
-    result = Path(run_dir) / "result.json"
-    return result.exists() and json.loads(result.read_text()).get("status") == "complete"
+    result = read_result(run_dir)
+    return result is not None and result.get("status") == "complete"
 
 
 # ---------------------------------------------------------------------- RNG states
@@ -310,23 +368,60 @@ def _sort_key(path: Path) -> tuple[int, int]:
     return (int(match.group(1)), int(match.group(2) or 0)) if match else (-1, -1)
 
 
+def checkpoint_frames(path: str | os.PathLike) -> int | None:
+    """The frame count a checkpoint folder's name gives (``checkpoint-<frames>[-r<n>]``), else ``None``.
+
+    Examples:
+        >>> checkpoint_frames("checkpoints/checkpoint-000000002000-r1"), checkpoint_frames("latest")
+        (2000, None)
+    """
+    frames = _sort_key(Path(path))[0]
+    return None if frames < 0 else frames
+
+
+def _own_file(name: Any) -> bool:
+    """Whether a manifest entry names a file directly inside the checkpoint folder."""
+    return isinstance(name, str) and name not in ("", ".", "..") and Path(name).name == name
+
+
+def _no_manifest_reason(path: Path) -> str:
+    if (path / BUFFER_FILE).exists():  # only the current format writes buffer.pt
+        return (
+            f"no {MANIFEST}, though its files are of the current format ({BUFFER_FILE}): its manifest was "
+            f"lost, so its files cannot be checked. `{UPGRADE_COMMAND}` checks them (safe load, zip "
+            "CRC-32) and writes the manifest again, keeping every file; or restore a copy"
+        )
+    if (path / STATE_FILE).exists():
+        return (
+            f"no {MANIFEST}: written by an older torchrl_robust (format 1), or a current one that lost its "
+            f"manifest; `{UPGRADE_COMMAND}` tells them apart and converts or re-manifests it, keeping "
+            "every file"
+        )
+    return f"incomplete (no {MANIFEST}, no {STATE_FILE})"
+
+
 def _manifest(path: Path) -> dict[str, Any] | str:
-    """The folder's manifest, or why there is none usable."""
+    """The folder's manifest (``{file name: {"size", "sha256"}}``), or why there is none usable."""
     manifest = path / MANIFEST
     if not manifest.exists():
-        if (path / STATE_FILE).exists():
-            return (
-                f"no {MANIFEST}: written by an older torchrl_robust (format 1); convert it once with "
-                f"`{UPGRADE_COMMAND}`"
-            )
-        return f"incomplete (no {MANIFEST}, no {STATE_FILE})"
+        return _no_manifest_reason(path)
     try:
         content = json.loads(manifest.read_text())
         files = content["files"]
+        if not isinstance(files, dict):
+            raise TypeError(f"'files' is a {type(files).__name__}, not an object")
     except (ValueError, KeyError, TypeError) as err:
         return f"{MANIFEST} is unreadable ({err})"
     if content.get("format") != FORMAT_VERSION:
         return f"{MANIFEST} is format {content.get('format')}, this torchrl_robust reads {FORMAT_VERSION}"
+    for name, entry in files.items():
+        if not _own_file(name):
+            # a manifest names only its own folder's files: anything else is not ours to check or read
+            return f"{MANIFEST} lists {name!r}, a path outside the checkpoint folder: refusing the checkpoint"
+        if not isinstance(entry, dict) or not (
+            isinstance(entry.get("size"), int) and isinstance(entry.get("sha256"), str)
+        ):
+            return f"{MANIFEST} is unreadable (its entry for {name} has no integer size and SHA-256)"
     return files
 
 
@@ -361,18 +456,18 @@ class CheckpointManager:
 
     # ------------------------------------------------------------------ listing
     def folders(self) -> list[Path]:
-        """Checkpoint folders, newest first: the one ``latest`` names, then by frames and revision."""
-        found = sorted(
+        """Checkpoint folders, newest first: by frames, then revision.
+
+        Not the ``latest`` pointer first: a kill between a save's rename and its pointer swap
+        leaves ``latest`` naming the previous folder while the new one is complete (its
+        manifest was written and synced before the rename), so the pointer would cost a
+        checkpoint interval of training. Whatever comes first is verified before use.
+        """
+        return sorted(
             (p for p in self.root.glob("checkpoint-*") if p.is_dir() and _NAME.match(p.name)),
             key=_sort_key,
             reverse=True,
         )
-        pointer = self.root / "latest"
-        named = self.root / pointer.read_text().strip() if pointer.is_file() else None
-        if named in found:
-            found.remove(named)
-            found.insert(0, named)
-        return found
 
     @property
     def latest_path(self) -> Path | None:
@@ -388,7 +483,8 @@ class CheckpointManager:
         Args:
             path: a checkpoint folder.
             hashes: also compare SHA-256 digests (sizes alone catch truncation and are free).
-            only: check just these files (they must be in the manifest); default: all of them.
+            only: check just these files, which must be listed in the manifest (a file it does
+                not list is never read unchecked); default: every file it lists.
         """
         path = Path(path)
         files = _manifest(path)
@@ -396,7 +492,9 @@ class CheckpointManager:
             return files
         if only is not None:
             if missing := [name for name in only if name not in files]:
-                return f"{MANIFEST} does not list {', '.join(missing)}"
+                on_disk = [name for name in missing if (path / name).exists()]
+                why = f" ({', '.join(on_disk)} is on disk, unchecked: it is not read)" if on_disk else ""
+                return f"{MANIFEST} does not list {', '.join(missing)}{why}"
             files = {name: files[name] for name in only}
         for name, expected in files.items():
             file = path / name
@@ -417,6 +515,7 @@ class CheckpointManager:
         buffer: ReplayBuffer | None = None,
         *,
         name: str | None = None,
+        prune: bool = True,
     ) -> Path:
         """Writes ``state`` (and the replay buffer's filled rows) atomically; returns the checkpoint folder.
 
@@ -425,6 +524,10 @@ class CheckpointManager:
             frames: the frame count, which names the folder (``checkpoint-<frames>``).
             buffer: a replay buffer on a ``TensorStorage``, saved beside the state.
             name: the folder's name instead of ``checkpoint-<frames>`` (it must match that pattern).
+            prune: remove the checkpoints beyond ``keep`` now. A caller that saves several
+                managers as one step (a seed-stacked job) passes ``False`` and calls
+                :meth:`retain` once every one is written, so the previous common checkpoint
+                outlives a kill between two of the saves.
 
         Raises:
             CheckpointError: not enough free space, or the write failed; the temporary folder is
@@ -475,7 +578,8 @@ class CheckpointManager:
                 f"writing checkpoint {final} failed ({cause or err}); the temporary files were removed "
                 f"and the previous checkpoints in {self.root} are intact.{hint}"
             ) from err
-        self._prune(keep_name=name)  # only once `latest` points at the new, complete folder
+        if prune:
+            self._prune(keep_name=name)  # only once `latest` points at the new, complete folder
         return final
 
     def _check_free_space(self, needed: int) -> None:
@@ -488,44 +592,130 @@ class CheckpointManager:
                 "previous checkpoints are intact: free some space (or move the run) and resume."
             )
 
+    def _remove(self, path: Path) -> None:
+        # renamed away first: a folder half deleted (its manifest gone, state.pt left) would look
+        # like an old-format checkpoint to a reader, and the converter would be suggested for it
+        trash = self.root / f".{path.name}.tmp"
+        shutil.rmtree(trash, ignore_errors=True)
+        try:
+            os.replace(path, trash)
+        except OSError:
+            trash = path
+        shutil.rmtree(trash, ignore_errors=True)
+
+    def _remove_stale_temporaries(self) -> None:
+        # left by a process killed mid-save, mid-removal, or (a file) mid-upgrade
+        for stale in self.root.glob(".checkpoint-*.tmp"):
+            if stale.is_dir():
+                shutil.rmtree(stale, ignore_errors=True)
+            else:
+                stale.unlink(missing_ok=True)
+
     def _prune(self, keep_name: str) -> None:
-        """Keeps the new checkpoint and the newest ``keep - 1`` others that pass a size check."""
+        """Keeps the new checkpoint and the newest ``keep - 1`` older ones that pass a size check."""
         kept = 1
+        new = _sort_key(self.root / keep_name)
         for path in self.folders():
             if path.name == keep_name:
                 continue
-            if kept < self.keep and self.verify(path, hashes=False) is None:
+            # newer than the one just written: the run resumed from an older checkpoint, so this
+            # one was unusable (or abandoned); as a fallback it would never be the right one
+            if _sort_key(path) < new and kept < self.keep and self.verify(path, hashes=False) is None:
                 kept += 1
-            else:  # older than the kept ones, or damaged: it can never be loaded
-                shutil.rmtree(path, ignore_errors=True)
-        for stale in self.root.glob(".checkpoint-*.tmp"):  # left by a process killed mid-save
-            shutil.rmtree(stale, ignore_errors=True)
+            else:  # older than the kept ones, damaged, or abandoned: it can never be loaded
+                self._remove(path)
+        self._remove_stale_temporaries()
+
+    def retain(self, names: Collection[str]) -> None:
+        """Removes every checkpoint folder but ``names`` (and temporaries of killed saves).
+
+        The retention step of a caller that saved with ``prune=False``: it knows which
+        checkpoints belong together, which the folder alone does not.
+        """
+        keep = set(names)
+        for path in self.folders():
+            if path.name not in keep:
+                self._remove(path)
+        self._remove_stale_temporaries()
 
     # ------------------------------------------------------------------ load
-    def load(self, buffer: ReplayBuffer | None = None) -> tuple[dict[str, Any], Path] | None:
+    def read(
+        self,
+        path: str | os.PathLike,
+        buffer: ReplayBuffer | None = None,
+        *,
+        allow_missing_buffer: bool = False,
+    ) -> dict[str, Any]:
+        """Verifies one checkpoint folder against its manifest and loads it (filling ``buffer``).
+
+        Args:
+            path: a checkpoint folder.
+            buffer: the replay buffer to fill (a resume); ``None`` reads the state only.
+            allow_missing_buffer: with ``buffer``, load a checkpoint that holds none (its
+                manifest lists no ``buffer.pt``) instead of refusing it, with a
+                :class:`CheckpointWarning`: the run then continues on an empty buffer.
+
+        Returns:
+            The state dict.
+
+        Raises:
+            CheckpointError: why the checkpoint cannot be used (the reason, without the folder).
+        """
+        path = Path(path)
+        names: tuple[str, ...] = (STATE_FILE,)
+        empty_buffer = False
+        if buffer is not None:
+            files = _manifest(path)
+            listed = isinstance(files, dict) and BUFFER_FILE in files
+            if isinstance(files, dict) and not listed and not (path / BUFFER_FILE).exists():
+                if not allow_missing_buffer:
+                    # a resume on an empty buffer trains differently from the run it continues,
+                    # and nothing would show it: refused, as a damaged buffer is
+                    raise CheckpointError(
+                        f"it holds no replay buffer ({MANIFEST} lists no {BUFFER_FILE}), and a resume "
+                        "without the run's buffer would silently train another run"
+                    )
+                empty_buffer = True
+            else:
+                names = (STATE_FILE, BUFFER_FILE)
+        reason = self.verify(path, only=names)
+        if reason is not None:
+            raise CheckpointError(reason)
+        state = _torch_load(path / STATE_FILE)
+        if empty_buffer:
+            if len(buffer):
+                buffer.empty()
+            warnings.warn(
+                f"{path} holds no replay buffer ({MANIFEST} lists no {BUFFER_FILE}): resuming with an "
+                "EMPTY buffer, as asked (allow_missing_buffer=True); training does not continue as the "
+                "run did.",
+                CheckpointWarning,
+                stacklevel=2,
+            )
+        elif buffer is not None:
+            load_buffer(buffer, path / BUFFER_FILE)
+        return state
+
+    def load(
+        self, buffer: ReplayBuffer | None = None, *, allow_missing_buffer: bool = False
+    ) -> tuple[dict[str, Any], Path] | None:
         """Loads the newest valid checkpoint (filling ``buffer``); ``None`` when there is none.
 
         Each candidate is checked against its manifest (sizes and SHA-256) before any file is
-        read (``buffer.pt`` only when ``buffer`` is given); a failing one is skipped with a
-        :class:`CheckpointWarning` naming it and why.
+        read (``buffer.pt`` only when ``buffer`` is given), and only files its manifest lists
+        are read; a failing one is skipped with a :class:`CheckpointWarning` naming it and why.
+        With ``buffer``, a checkpoint without a replay buffer fails too (a resume needs it),
+        unless ``allow_missing_buffer`` (see :meth:`read`).
 
         Raises:
             CheckpointError: checkpoints exist but none is valid (each one's reason is listed).
         """
         skipped: list[str] = []
-        # without a buffer to fill, the buffer file is not read, so its damage does not matter here
-        only = None if buffer is not None else (STATE_FILE,)
         for path in self.folders():
-            reason = self.verify(path, only=only)
-            if reason is None:
-                try:
-                    state = _torch_load(path / STATE_FILE)
-                    if buffer is not None and (path / BUFFER_FILE).exists():
-                        load_buffer(buffer, path / BUFFER_FILE)
-                except CheckpointError as err:
-                    reason = str(err)
-            if reason is not None:
-                skipped.append(f"{path.name}: {reason}")
+            try:
+                state = self.read(path, buffer, allow_missing_buffer=allow_missing_buffer)
+            except CheckpointError as err:
+                skipped.append(f"{path.name}: {err}")
                 continue
             if skipped:
                 warnings.warn(
@@ -576,56 +766,199 @@ def _checkpoint_roots(path: Path) -> Iterator[Path]:
     yield from sorted({p.parent for p in path.rglob("checkpoint-*") if p.is_dir() and _NAME.match(p.name)})
 
 
-def upgrade_checkpoints(path: str | os.PathLike) -> list[Path]:
-    """Converts format-1 checkpoints under ``path`` (a run, its ``checkpoints/``, or a folder of runs).
+def _first_line(err: BaseException) -> str:
+    lines = str(err).strip().splitlines()
+    return lines[0] if lines else type(err).__name__
 
-    Each old folder is rebuilt beside itself (``state.pt`` with the RNG states as tensors, kept
-    byte for byte when there is nothing to convert; ``buffer/`` becomes ``buffer.pt`` holding its
-    filled rows; a manifest) and swapped in. Old files are read without running code: ``state.pt``
-    with ``weights_only=True`` plus exactly the numpy globals format 1's RNG state needs, the
-    buffer's memmaps without pickles (its ``prefetch.pkl`` is not read). Returns the converted folders.
+
+def _zip_damage(path: Path) -> str | None:
+    """Why a ``torch.save`` file fails its own zip CRC-32 checks, or ``None`` when it passes.
+
+    ``torch.load`` does not check them, so without a manifest this is the one test of whether a
+    file's bytes are still the ones written.
     """
-    converted = []
-    for root in _checkpoint_roots(Path(path)):
-        for folder in CheckpointManager(root).folders():
-            if (folder / MANIFEST).exists():
-                continue
-            with torch.serialization.safe_globals(_legacy_safe_globals()):
-                try:
-                    state = torch.load(folder / STATE_FILE, weights_only=True)
-                except Exception as err:
-                    raise CheckpointError(
-                        f"{folder / STATE_FILE} is not a format-1 torchrl_robust checkpoint "
-                        f"({str(err).splitlines()[0]}): refusing to convert it."
-                    ) from err
-            new = _upgrade_state(state)
-            tmp = folder.with_name(f".{folder.name}.upgrade")
-            shutil.rmtree(tmp, ignore_errors=True)
-            tmp.mkdir()
-            if new is state:  # nothing to convert: keep the bytes (and the record's git history)
-                shutil.copy2(folder / STATE_FILE, tmp / STATE_FILE)
-            else:
-                _write(tmp / STATE_FILE, new)
-            if (folder / "buffer").is_dir():
-                _write(tmp / BUFFER_FILE, _legacy_buffer_payload(folder / "buffer"))
-            files = {p.name: {"size": p.stat().st_size, "sha256": _sha256(p)} for p in sorted(tmp.iterdir())}
-            frames = _sort_key(folder)[0]
-            (tmp / MANIFEST).write_text(
-                json.dumps({"format": FORMAT_VERSION, "frames": frames, "files": files}, indent=1)
+    try:
+        with zipfile.ZipFile(path) as archive:
+            bad = archive.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError) as err:
+        return f"{path} is not a complete torch.save file ({_first_line(err)}; truncated?)"
+    return None if bad is None else f"{path} fails its zip CRC-32 check (in {bad}: damaged)"
+
+
+def _load_state_for_upgrade(folder: Path) -> tuple[Any, bool]:
+    """``state.pt`` read without running code, and whether it is already the current format.
+
+    Tried first with plain ``weights_only`` (the current format), then with exactly the numpy
+    globals format 1's RNG state needs.
+
+    Raises:
+        CheckpointError: neither reads it (a crafted or foreign file), naming it.
+    """
+    path = folder / STATE_FILE
+    try:
+        return torch.load(path, weights_only=True), True
+    except Exception:  # any refusal: try it as format 1 next
+        pass
+    with torch.serialization.safe_globals(_legacy_safe_globals()):
+        try:
+            return torch.load(path, weights_only=True), False
+        except Exception as err:
+            raise CheckpointError(
+                f"{path} is not a format-1 torchrl_robust checkpoint ({_first_line(err)}): refusing to "
+                "convert it; nothing was changed. If it did not come from this package, do not load it."
+            ) from err
+
+
+def _plan_upgrade(folder: Path) -> str:
+    """What ``--upgrade`` does to a folder without a manifest: ``"convert"`` or ``"remanifest"``.
+
+    Every check happens here, before anything is changed; the converter drops nothing it
+    cannot convert.
+
+    Raises:
+        CheckpointError: the folder holds a file the converter does not know, misses
+            ``state.pt``, mixes the two formats, or a file fails its checks; the message names it.
+    """
+    entries = sorted(p.name for p in folder.iterdir())
+    unchanged = "nothing was changed"
+    if unknown := [name for name in entries if name not in (STATE_FILE, BUFFER_FILE, "buffer")]:
+        raise CheckpointError(
+            f"{folder / unknown[0]} is not a checkpoint file the converter knows ({', '.join(unknown)} in "
+            f"{folder}): refusing to convert the folder, which would drop it; {unchanged}. Move it out of "
+            "the folder and rerun."
+        )
+    if STATE_FILE not in entries:
+        raise CheckpointError(
+            f"{folder / STATE_FILE} is missing: {folder} is not a checkpoint the converter can rebuild (an "
+            f"interrupted save or deletion?); {unchanged}. Delete the folder, or restore a copy."
+        )
+    if BUFFER_FILE in entries and "buffer" in entries:
+        raise CheckpointError(
+            f"{folder} holds both {BUFFER_FILE} (the current format) and buffer/ (format 1): refusing to "
+            f"pick one; {unchanged}. Keep the right one and rerun."
+        )
+    for name in (STATE_FILE, BUFFER_FILE):
+        if name in entries and (reason := _zip_damage(folder / name)):
+            raise CheckpointError(f"{reason}: refusing to convert {folder}; {unchanged}. Restore a copy.")
+    state, current = _load_state_for_upgrade(folder)
+    if not isinstance(state, dict):
+        raise CheckpointError(
+            f"{folder / STATE_FILE} holds a {type(state).__name__}, not a torchrl_robust checkpoint's dict: "
+            f"refusing to convert it; {unchanged}."
+        )
+    if BUFFER_FILE in entries:  # only the current format writes buffer.pt: the manifest was lost
+        try:
+            payload = torch.load(folder / BUFFER_FILE, weights_only=True)
+        except Exception as err:
+            raise CheckpointError(
+                f"{folder / BUFFER_FILE} cannot be loaded safely (torch.load(weights_only=True) refused it: "
+                f"{_first_line(err)}): refusing to convert {folder}; {unchanged}. Restore a copy."
+            ) from err
+        keys = {"format", "capacity", "len", "data", "writer", "sampler", "rng"}
+        if (
+            not current
+            or not isinstance(payload, dict)
+            or payload.get("format") != FORMAT_VERSION
+            or not (keys <= payload.keys())
+        ):
+            raise CheckpointError(
+                f"{folder / BUFFER_FILE} is not the replay buffer of a current-format checkpoint beside "
+                f"its {STATE_FILE}: refusing to convert {folder}; {unchanged}. Restore a copy."
             )
-            _fsync_dir(tmp)
-            old = folder.with_name(f".{folder.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(folder, old)
-            os.replace(tmp, folder)
-            _fsync_dir(folder.parent)
-            shutil.rmtree(old)
-            converted.append(folder)
-    return converted
+        return "remanifest"
+    if current and "buffer" not in entries:
+        return "remanifest"  # nothing to convert (a current one that lost its manifest, or a slim one)
+    return "convert"
+
+
+def _write_manifest(folder: Path, target: Path, **extra: Any) -> None:
+    """Writes ``folder``'s manifest (every file in it) to ``target``, synced."""
+    files = {p.name: {"size": p.stat().st_size, "sha256": _sha256(p)} for p in sorted(folder.iterdir())}
+    frames = _sort_key(folder)[0]
+    with open(target, "w") as f:
+        json.dump({"format": FORMAT_VERSION, "frames": frames, "files": files, **extra}, f, indent=1)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _remanifest(folder: Path) -> None:
+    """Writes the manifest of a current-format folder that lost it; its files are kept as they are."""
+    tmp = folder.with_name(f".{folder.name}.manifest.tmp")  # beside: the folder holds only its files
+    # the record that these digests were taken as found, after the checks, not at the save
+    _write_manifest(folder, tmp, recreated_by="upgrade")
+    os.replace(tmp, folder / MANIFEST)
+    _fsync_dir(folder)
+
+
+def _convert(folder: Path) -> None:
+    """Rebuilds a format-1 folder beside itself in the current format and swaps it in."""
+    state, _ = _load_state_for_upgrade(folder)
+    new = _upgrade_state(state)
+    tmp = folder.with_name(f".{folder.name}.upgrade")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    if new is state:  # nothing to convert: keep the bytes (and the record's git history)
+        shutil.copy2(folder / STATE_FILE, tmp / STATE_FILE)
+    else:
+        _write(tmp / STATE_FILE, new)
+    if (folder / "buffer").is_dir():
+        _write(tmp / BUFFER_FILE, _legacy_buffer_payload(folder / "buffer"))
+    _write_manifest(tmp, tmp / MANIFEST)
+    _fsync_dir(tmp)
+    old = folder.with_name(f".{folder.name}.old")
+    shutil.rmtree(old, ignore_errors=True)
+    os.replace(folder, old)
+    os.replace(tmp, folder)
+    _fsync_dir(folder.parent)
+    shutil.rmtree(old)
+
+
+def _plan_upgrades(path: Path) -> list[tuple[Path, str]]:
+    return [
+        (folder, _plan_upgrade(folder))
+        for root in _checkpoint_roots(path)
+        for folder in CheckpointManager(root).folders()
+        if not (folder / MANIFEST).exists()
+    ]
+
+
+def _apply_upgrades(plans: list[tuple[Path, str]]) -> None:
+    for folder, action in plans:
+        (_remanifest if action == "remanifest" else _convert)(folder)
+
+
+def upgrade_checkpoints(path: str | os.PathLike) -> list[Path]:
+    """Makes every checkpoint without a manifest under ``path`` loadable (a run, its ``checkpoints/``, runs).
+
+    A format-1 folder is rebuilt beside itself (``state.pt`` with the RNG states as tensors,
+    kept byte for byte when there is nothing to convert; ``buffer/`` becomes ``buffer.pt``
+    holding its filled rows; a manifest) and swapped in. A current-format folder that only lost
+    its ``manifest.json`` (its ``buffer.pt`` says so) keeps its files as they are and gets the
+    manifest again, once both files pass their zip CRC-32 checks and load under
+    ``weights_only``. Old files are read without running code: ``state.pt`` with
+    ``weights_only=True`` plus exactly the numpy globals format 1's RNG state needs, the
+    buffer's memmaps without pickles (its ``prefetch.pkl`` is not read).
+
+    Every folder is checked before any is changed, and nothing the converter cannot convert
+    is dropped: a folder with a file it does not know, or one failing a check, is refused.
+
+    Returns:
+        The folders converted or re-manifested.
+
+    Raises:
+        CheckpointError: a folder the converter refuses, naming the file; nothing was changed.
+    """
+    plans = _plan_upgrades(Path(path))
+    _apply_upgrades(plans)
+    return [folder for folder, _ in plans]
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m torchrl_robust.trainers.checkpoint --upgrade <run dir> [...]``."""
+    """``python -m torchrl_robust.trainers.checkpoint --upgrade <run dir> [...]``.
+
+    Returns 0, or 1 after a one-line error (the refused file and why) when a folder is refused,
+    in which case nothing was changed.
+    """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
         "--upgrade",
@@ -638,8 +971,21 @@ def main(argv: list[str] | None = None) -> int:
     for path in args.upgrade:
         if not Path(path).exists():
             parser.error(f"{path} does not exist")
-        done = upgrade_checkpoints(path)
-        print(f"{path}: {len(done)} checkpoint(s) converted" + "".join(f"\n  {p}" for p in done))
+    try:  # every path is checked before any folder is changed
+        plans = {path: _plan_upgrades(Path(path)) for path in args.upgrade}
+    except CheckpointError as err:
+        print(f"error: {str(err).replace(chr(10), ' ')}", file=sys.stderr)
+        return 1
+    for path, done in plans.items():
+        _apply_upgrades(done)
+        converted = [folder for folder, action in done if action == "convert"]
+        remanifested = [folder for folder, action in done if action == "remanifest"]
+        print(
+            f"{path}: {len(converted)} checkpoint(s) converted, {len(remanifested)} re-manifested (current "
+            "format, manifest.json lost: files checked and kept as they are)"
+            + "".join(f"\n  converted {p}" for p in converted)
+            + "".join(f"\n  re-manifested {p}" for p in remanifested)
+        )
     return 0
 
 
