@@ -18,6 +18,22 @@ network:
   critic_layer_norm: true
 
 hydra:
+  help:
+    app_name: torchrl_robust
+    header: |
+      torchrl_robust: Action-robust reinforcement learning (the NR-MDP: the env runs (1-alpha)*a + alpha*adv)
+      as TorchRL components. Trains DDPG, AR-DDPG, EAR-DDPG and their TD3 versions; with checkpoint=<run
+      dir> it evaluates finished runs on a robustness grid instead.
+
+        python run.py algo=ear_ddpg env=Hopper-v4 alpha=0.1                   # train (resumes if rerun)
+        python run.py -m algo=ddpg,ear_ddpg "seeds=[0,1,2]"                   # a sweep, seeds in one process
+        python run.py -m +sweep=body_mass checkpoint=outputs/runs/Hopper-v4  # evaluate every run below
+
+      Every key is typed (torchrl_robust/config.py): a typo or a bad value fails before any file is written.
+      Any registered gymnasium id with a bounded Box action space: env.name=<id> (env=<config> for the
+      shipped ones below). algo_schema holds the typed schemas behind algo (not selectable).
+    footer: |
+      README.md has the defaults, their sources, and the results. Hydra's own flags: --hydra-help.
   run:
     # Same command -> same folder -> rerunning it resumes from the last checkpoint.
     # Evaluation jobs (checkpoint=...) go under outputs/eval/, never into a training run's folder.

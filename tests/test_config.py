@@ -10,7 +10,8 @@ from torchrl_robust.trainers.trainer import training_alpha
 
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
 ALGOS = ["ddpg", "ar_ddpg", "ear_ddpg"]
-ENVS = ["Hopper-v4", "Walker2d-v4", "HalfCheetah-v4", "Ant-v4", "Humanoid-v4", "Pendulum-v1"]
+# every shipped env config (v4 and v5 MuJoCo envs, Pendulum)
+ENVS = sorted(p.stem for p in (Path(CONF) / "env").glob("*.yaml"))
 
 register_configs()
 
@@ -24,7 +25,7 @@ def _compose(*overrides):
 @pytest.mark.parametrize("env", ENVS)
 def test_every_algo_env_composes(algo, env):
     overrides = [f"algo={algo}", f"env={env}"]
-    if env == "Humanoid-v4" and algo == "ear_ddpg":
+    if env.startswith("Humanoid") and algo == "ear_ddpg":
         overrides.append("algo.search=auto")
     cfg = _compose(*overrides)
     assert cfg.algo.name == algo and cfg.env.name == env

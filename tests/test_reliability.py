@@ -5,10 +5,11 @@ import json
 import multiprocessing as mp
 import os
 import random
+import shutil
 import signal
-import subprocess
 import sys
 import time
+import warnings
 from collections import Counter
 from pathlib import Path
 
@@ -19,7 +20,8 @@ from torchrl.data import Bounded
 
 from torchrl_robust import VertexAdversaryModule, mix_actions
 from torchrl_robust.config import compose_config
-from torchrl_robust.trainers import train
+from torchrl_robust.trainers import train, train_seeds
+from torchrl_robust.trainers.checkpoint import CheckpointWarning
 from torchrl_robust.trainers.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,8 +58,13 @@ def test_vertex_module_refuses_nan_states_and_out_of_box_actions():
         adv(bad)
     bad = td.clone()
     bad["action"][2] = torch.tensor([1.5, 0.0])
+    strict = VertexAdversaryModule(adv.critic, spec, 0.1, out_of_box="error")
     with pytest.raises(ValueError, match=r"outside the action box \(by up to 0.5"):
-        adv(bad)
+        strict(bad.clone())
+    # the default searches it clipped into the box, as the env runs it
+    clipped = bad.clone()
+    clipped["action"] = clipped["action"].clamp(-1, 1)
+    torch.testing.assert_close(adv(bad.clone())["adversary_action"], adv(clipped)["adversary_action"])
 
 
 def test_sign_search_on_a_lazy_critic_or_one_that_ignores_the_action():
@@ -82,19 +89,6 @@ def test_mix_actions_checks_a_tensor_alpha():
     torch.testing.assert_close(mix_actions(a, b, torch.tensor(0.25)), torch.full((3,), 0.25))
     with pytest.raises(ValueError, match="outside \\[0, 1\\]"):
         mix_actions(a, b, torch.tensor(2.0))
-
-
-def test_env_name_cannot_put_a_run_folder_outside_outputs(tmp_path):
-    cwd = tmp_path / "work"
-    cwd.mkdir()
-    env = {**os.environ, "WANDB_MODE": "disabled"}
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "run.py"), "env.name=../../../escaped", "logger=none"],
-        cwd=cwd, env=env, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert proc.returncode != 0
-    assert "is not a gymnasium id" in proc.stdout + proc.stderr
-    assert not any(p.name == "escaped" for p in tmp_path.rglob("*"))  # nothing was created
 
 
 def _tiny_hopper(frames: int = 1500, **train_kw) -> list[str]:
@@ -154,3 +148,91 @@ def test_kill_anywhere_soak_ends_complete_with_exact_metric_rows(tmp_path):
     rows = _rows(soaked)
     assert not [k for k, n in Counter(rows).items() if n > 1]  # no duplicated (step, key)
     assert set(rows) == set(_rows(reference))  # the same rows as a run never killed
+
+
+def _checkpoint_names(run_dir: Path) -> list[str]:
+    return sorted(p.name for p in (run_dir / "checkpoints").glob("checkpoint-*"))
+
+
+def test_a_torn_result_json_or_a_missed_pointer_swap_finishes_from_the_final_checkpoint(tmp_path):
+    cfg = compose_config(_tiny_hopper(frames=1000, checkpoint_every=500))
+    first = train(cfg, tmp_path)
+    rows, checkpoints = _rows(tmp_path), _checkpoint_names(tmp_path)
+    # a torn or empty result.json (a copy cut short, a full disk): rebuilt from the final checkpoint
+    for torn in ("", '{"status": "complete", "algo": "ear_d'):
+        (tmp_path / "result.json").write_text(torn)
+        with pytest.warns(CheckpointWarning, match=r"result\.json is unreadable"):
+            again = train(cfg, tmp_path)
+        assert again["status"] == "complete" and again["final_eval_return"] == first["final_eval_return"]
+        assert again["resumed"]["frame"] == 1000 and json.loads((tmp_path / "result.json").read_text())
+        assert _rows(tmp_path) == rows and _checkpoint_names(tmp_path) == checkpoints  # nothing redone
+    # a kill between the final checkpoint's rename and the `latest` swap: the complete folder is used
+    (tmp_path / "checkpoints" / "latest").write_text(checkpoints[0])
+    (tmp_path / "result.json").unlink()
+    again = train(cfg, tmp_path)
+    assert again["resumed"]["checkpoint"] == checkpoints[-1]  # not 500 frames trained again
+    assert again["final_q_bias"] == first["final_q_bias"]
+    assert _rows(tmp_path) == rows and _checkpoint_names(tmp_path) == checkpoints
+
+
+def _stacked_tiny(frames: int = 300) -> list[str]:
+    return ["algo=ddpg", "seeds=[0,1]", "logger=csv", "env.max_episode_steps=40", "optim.buffer_size=1000",
+            *tiny_run(frames=frames, random_frames=100, checkpoint_every=100, cells=(8,), batch=16,
+                      log_every=50)]  # fmt: skip
+
+
+@pytest.mark.slow
+def test_a_seed_stacked_job_killed_in_any_checkpoint_window_resumes_and_finishes(tmp_path, monkeypatch):
+    """Each seed's rename and each seed's pointer swap, at every save: the job resumes and finishes.
+
+    One job runs to completion while every such moment is captured: right after the event, the job
+    folder is copied, which is what a SIGKILL at that instant leaves on disk. Each copy is then
+    resumed; it must end at the same frame count with result.json, the metric rows of the job never
+    killed, and each seed's checkpoints pruned to two.
+    """
+    cfg = compose_config(_stacked_tiny())
+    job, snapshots = tmp_path / "job", tmp_path / "killed"
+    real_replace = os.replace
+    taken: list[tuple[Path, int]] = []  # (the copy, the common frame it must resume from)
+
+    def replace_and_snapshot(src, dst):
+        real_replace(src, dst)
+        dst = Path(dst)
+        if dst.parent.name != "checkpoints" or not (
+            dst.name == "latest" or dst.name.startswith("checkpoint-")
+        ):
+            return
+        seed = dst.parent.parent.name
+        event = "pointer" if dst.name == "latest" else "rename"
+        frame = int((dst.read_text() if event == "pointer" else dst.name).split("-")[1])
+        # seed 1's folder renamed: every seed has a complete checkpoint at this frame
+        expected = frame if seed == "seed-1" else frame - 100
+        copy = snapshots / f"{len(taken):02d}-{seed}-{event}-{frame}"
+        shutil.copytree(job, copy)
+        taken.append((copy, expected))
+
+    monkeypatch.setattr(os, "replace", replace_and_snapshot)
+    reference = train_seeds(cfg, job)
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert len(taken) == 3 * 2 * 2  # saves at 100, 200 and 300 (the final one); 2 seeds; 2 events
+    for copy, expected in taken:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", CheckpointWarning)  # the resume names what it passed over
+            results = train_seeds(cfg, copy)
+        for seed, result, ref in zip((0, 1), results, reference, strict=True):
+            run = copy / f"seed-{seed}"
+            assert result["status"] == "complete" and result["frames"] == 300, copy.name
+            assert (result["resumed"] or {"frame": 0})["frame"] == expected, copy.name
+            assert json.loads((run / "result.json").read_text())["status"] == "complete"
+            rows = _rows(run)
+            assert not [k for k, n in Counter(rows).items() if n > 1], copy.name  # no duplicated (step, key)
+            assert set(rows) == set(_rows(job / f"seed-{seed}")), copy.name
+            assert len(_checkpoint_names(run)) == 2, copy.name
+            if expected == 300:  # resumed from the final checkpoint: its final evaluation, not a new one
+                assert result["final_eval_return"] == ref["final_eval_return"], copy.name
+    # and a torn result.json in a finished job: rebuilt from the seeds' final checkpoints
+    (job / "seed-1" / "result.json").write_text('{"status": "comp')
+    with pytest.warns(CheckpointWarning, match=r"seed-1/result\.json is unreadable"):
+        results = train_seeds(cfg, job)
+    assert [r["final_eval_return"] for r in results] == [r["final_eval_return"] for r in reference]
+    assert json.loads((job / "seed-1" / "result.json").read_text())["status"] == "complete"

@@ -4,6 +4,7 @@ from torchrl_robust.envs import ActionMixTransform, MujocoPerturbation, set_mujo
 from torchrl_robust.modules import (
     SEARCH_STRATEGIES,
     AlphaSchedule,
+    LossCritic,
     VertexAdversaryModule,
     check_alpha,
     mix_actions,
@@ -18,6 +19,7 @@ __all__ = [
     "ARTD3AdversaryLoss",
     "ActionMixTransform",
     "AlphaSchedule",
+    "LossCritic",
     "MujocoPerturbation",
     "RobustDDPGLoss",
     "RobustTD3Loss",

@@ -20,6 +20,7 @@ comparison measures the algorithm and nothing else.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import re
 from dataclasses import dataclass, field
@@ -27,6 +28,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf, open_dict
 
@@ -637,8 +639,9 @@ def register_configs() -> None:
     store = ConfigStore.instance()
     store.store(name="base_config", node=Config)
     for name, schema in ALGO_CONFIGS.items():
-        # conf/algo/<name>.yaml starts from it: ``defaults: [<name>_schema, _self_]``
-        store.store(group="algo", name=f"{name}_schema", node=schema)
+        # conf/algo/<name>.yaml starts from it (``defaults: [/algo_schema/<name>@_here_, _self_]``); a group
+        # of its own, so that the algo group lists only what `algo=` can select
+        store.store(group="algo_schema", name=name, node=schema)
     if not OmegaConf.has_resolver("trr_dirname"):
         OmegaConf.register_new_resolver("trr_dirname", short_dirname)
     if not OmegaConf.has_resolver("trr_basename"):
@@ -695,6 +698,43 @@ def config_differences(saved: dict, current: dict, prefix: str = "") -> list[str
     return diffs
 
 
+@functools.lru_cache(maxsize=32)
+def _action_space(env_name: str) -> tuple[str, tuple[int, ...], bool]:
+    """``(space class name, shape, finite bounds)`` of a gymnasium env's action space (one make per id)."""
+    import gymnasium as gym
+    import numpy as np
+
+    env = gym.make(env_name)
+    try:
+        space = env.action_space
+        bounded = isinstance(space, gym.spaces.Box) and bool(
+            np.isfinite(space.low).all() and np.isfinite(space.high).all()
+        )
+        return type(space).__name__, tuple(getattr(space, "shape", None) or ()), bounded
+    finally:
+        env.close()
+
+
+def _validate_action_space(cfg: Config) -> None:
+    kind, shape, bounded = _action_space(cfg.env.name)
+    if kind != "Box" or not bounded:
+        raise ValueError(
+            f"env.name={cfg.env.name!r} has a {kind} action space"
+            f"{'' if kind != 'Box' else ' with infinite bounds'}: the NR-MDP mixes continuous actions "
+            "inside a bounded box (its vertices are the adversary's choices), so pick an env with a "
+            "bounded Box action space (Hopper-v4, Pendulum-v1, ...)."
+        )
+    algo = cfg.algo
+    if isinstance(algo, EARDDPGConfig) and algo.search == Search.exhaustive:
+        n = int(np.prod(shape)) if shape else 1
+        if 2**n > algo.max_vertices:
+            raise ValueError(
+                f"algo.search=exhaustive over 2^{n} = {2**n} vertices ({cfg.env.name}) exceeds "
+                f"algo.max_vertices={algo.max_vertices}: use algo.search=auto (exhaustive up to 256 "
+                "vertices, the sign search beyond) or algo.search=sign, or raise algo.max_vertices."
+            )
+
+
 def validate_config(cfg: Config) -> None:
     """Rejects bad values with a message naming the key; called before any work.
 
@@ -720,10 +760,18 @@ def validate_config(cfg: Config) -> None:
             f"algo.update_ratio={algo.update_ratio} must be >= 1 (K protagonist updates per "
             "adversary update: 10 for 10:1, 1 for 1:1)."
         )
+    if type(algo) is not ALGO_CONFIGS.get(algo.name):
+        schema = next(n for n, c in ALGO_CONFIGS.items() if c is type(algo))
+        raise ValueError(
+            f"algo.name={algo.name!r} does not match the selected algorithm ({schema}): choose the "
+            f"algorithm with algo=<name> (e.g. algo={algo.name}), not algo.name=."
+        )
+    if not 0 <= cfg.seed < 2**32:
+        raise ValueError(f"seed={cfg.seed} must be in [0, 2**32 - 1] (numpy's and gymnasium's seed range).")
     if cfg.env.name not in gym.registry:
         raise ValueError(
             f"env.name={cfg.env.name!r} is not a registered gymnasium env; pick one of the env "
-            "group's configs (Hopper-v4, Walker2d-v4, HalfCheetah-v4, Ant-v4, Humanoid-v4, Pendulum-v1)."
+            "group's configs (env=Hopper-v4, env=Walker2d-v5, ...) or a registered gymnasium id."
         )
     positive = {
         "train.total_frames": cfg.train.total_frames,
@@ -794,7 +842,7 @@ def validate_config(cfg: Config) -> None:
     _validate_grid(cfg.grid)
     if cfg.seeds is not None:
         seeds = list(cfg.seeds)
-        if not seeds or len(set(seeds)) != len(seeds) or any(s < 0 for s in seeds):
+        if not seeds or len(set(seeds)) != len(seeds) or any(not 0 <= s < 2**32 for s in seeds):
             raise ValueError(
                 f"seeds={seeds} must be a non-empty list of distinct non-negative seeds: e.g. seeds=[0,1,2,3]"
             )
@@ -810,3 +858,4 @@ def validate_config(cfg: Config) -> None:
         raise ValueError(f"train.utd_ratio={cfg.train.utd_ratio} must be positive.")
     if not 0 < cfg.optim.gamma <= 1 or not 0 < cfg.optim.tau <= 1:
         raise ValueError(f"optim.gamma={cfg.optim.gamma} and optim.tau={cfg.optim.tau} must be in (0, 1].")
+    _validate_action_space(cfg)  # last: it builds the env once per id (cached)

@@ -7,7 +7,7 @@
 #               10:1 and 1:1 then cost the same per step (Tessler's paper's setting).
 # Schema: torchrl_robust.config.ARDDPGConfig (any other key is an error).
 defaults:
-  - ar_ddpg_schema
+  - /algo_schema/ar_ddpg@_here_
   - _self_
 
 update_ratio: 1

@@ -4,7 +4,7 @@
 # the protagonist and the adversary only update every policy_delay critic steps.
 # Schema: torchrl_robust.config.ARTD3Config (any other key is an error).
 defaults:
-  - ar_td3_schema
+  - /algo_schema/ar_td3@_here_
   - _self_
 
 update_ratio: 1

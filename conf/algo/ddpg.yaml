@@ -1,5 +1,5 @@
 # Nominal DDPG: trains with alpha = 0 (no adversary); evaluated against the vertex attack at `alpha`.
 # Schema: torchrl_robust.config.DDPGConfig (any other key is an error).
 defaults:
-  - ddpg_schema
+  - /algo_schema/ddpg@_here_
   - _self_

@@ -3,7 +3,7 @@
 # to 256 vertices, sign beyond: use it for Humanoid-v4).
 # Schema: torchrl_robust.config.EARDDPGConfig (any other key is an error).
 defaults:
-  - ear_ddpg_schema
+  - /algo_schema/ear_ddpg@_here_
   - _self_
 
 search: exhaustive

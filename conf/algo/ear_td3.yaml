@@ -4,7 +4,7 @@
 # search / max_vertices as in ear_ddpg.yaml (algo.search=auto for Humanoid-v4).
 # Schema: torchrl_robust.config.EARTD3Config (any other key is an error).
 defaults:
-  - ear_td3_schema
+  - /algo_schema/ear_td3@_here_
   - _self_
 
 search: exhaustive

@@ -4,7 +4,7 @@
 # dimension (TD3's 0.2 / 0.5 on [-1, 1]; Fujimoto's value * max_action on [-m, m]).
 # Schema: torchrl_robust.config.TD3Config (any other key is an error).
 defaults:
-  - td3_schema
+  - /algo_schema/td3@_here_
   - _self_
 
 policy_delay: 2

@@ -29,7 +29,10 @@ class ActionMixTransform(AlphaReader, Transform):
     What lands in the collected data:
 
     - ``action_key``: the protagonist's action (unchanged: the inverse transform
-      works on a shallow copy);
+      works on a shallow copy). The mix uses it clipped into the box, as the env
+      would run it, so an exploration module that steps out of the box (TorchRL's
+      OU or Gaussian modules at ``safe=False``) executes the mix the vertex search
+      scored;
     - ``adversary_action_key``: the adversary's action;
     - ``("next", executed_action_key)``: the action the base env actually
       received, for the critic to train on. It is registered as an observation,
@@ -99,8 +102,19 @@ class ActionMixTransform(AlphaReader, Transform):
         self._box = None
         self.alpha_schedule = as_alpha_schedule(alpha)
 
+    def _bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        if self._box is None:
+            spec = self._base_action_spec()
+            self._box = (spec.space.low, spec.space.high)
+        return self._box
+
     def _executed(self, tensordict: TensorDictBase):
+        low, high = self._bounds()
         action = tensordict.get(self.action_key)
+        # An exploration module without clipping (TorchRL's OU or Gaussian at safe=False) can step
+        # out of the box. The env would clamp it; clipping it here, before the mix, makes the
+        # executed action the mix the vertex search scored (VertexAdversaryModule clips alike).
+        action = torch.clamp(action, low.to(action), high.to(action))
         adversary = tensordict.get(self.adversary_action_key, None)
         if adversary is None:
             if self._alpha != 0:
@@ -113,11 +127,8 @@ class ActionMixTransform(AlphaReader, Transform):
             adversary = action  # alpha == 0: the protagonist acts alone
         executed = mix_actions(action, adversary, self._alpha)
         if self.noise_std > 0 and self.explore and exploration_type() not in _NOISE_FREE:
-            if self._box is None:
-                spec = self._base_action_spec()
-                self._box = (spec.space.low, spec.space.high)
             noisy = executed + self.noise_std * torch.randn_like(executed)
-            executed = torch.clamp(noisy, *(b.to(executed) for b in self._box))
+            executed = torch.clamp(noisy, low.to(executed), high.to(executed))
         return executed
 
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -21,6 +21,7 @@ __all__ = ["SEARCH_STRATEGIES", "VertexAdversaryModule"]
 
 SEARCH_STRATEGIES = ("exhaustive", "sign", "auto")
 SearchStrategy = Literal["exhaustive", "sign", "auto"]
+OUT_OF_BOX = ("clip", "error")
 
 # Fallback memory estimate for one (state, vertex) pair when the critic has no
 # nn.Linear layer to read widths from.
@@ -107,6 +108,13 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
             the top k): off by default; its agreement rate with exhaustive search is
             measured by ``benchmarks/vertex_screen.py``.
         screen_top_k: candidates re-checked in float32 (default 2).
+        out_of_box: what to do with a protagonist action outside the box (exploration
+            noise without clipping, e.g. TorchRL's ``OrnsteinUhlenbeckProcessModule(...,
+            safe=False)``). ``"clip"`` (default) searches at the action clipped into the
+            box, which is what the env runs: :class:`~torchrl_robust.ActionMixTransform`
+            clips the protagonist's action before mixing, and MuJoCo clamps ``ctrl`` to its
+            range, so the searched mix is the executed one. ``"error"`` refuses such an
+            action, for pipelines that must never produce one.
 
     Examples:
         >>> import torch
@@ -150,8 +158,12 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
         low_rank: bool | None = None,
         screen: str | None = None,
         screen_top_k: int = 2,
+        out_of_box: Literal["clip", "error"] = "clip",
     ) -> None:
         super().__init__()
+        if out_of_box not in OUT_OF_BOX:
+            raise ValueError(f"out_of_box={out_of_box!r} is not one of {OUT_OF_BOX}.")
+        self.out_of_box = out_of_box
         spec = bounded_action_spec(action_spec, action_key)
         critic_in_keys = list(getattr(critic, "in_keys", []))
         if action_key not in critic_in_keys:
@@ -222,6 +234,45 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
         self.screen_top_k = int(screen_top_k)
         self.alpha_schedule = as_alpha_schedule(alpha)
         self.search = search
+
+    @classmethod
+    def from_loss(
+        cls,
+        loss: nn.Module,
+        action_spec: TensorSpec,
+        alpha: float | AlphaSchedule = 0.1,
+        search: SearchStrategy = "exhaustive",
+        *,
+        reduce: Literal["min", "first"] | int = "min",
+        target: bool = False,
+        **kwargs,
+    ) -> VertexAdversaryModule:
+        """The search on the critic a TorchRL loss trains (``SACLoss``, ``TD3Loss``, ``REDQLoss``, ...).
+
+        Those losses optimise their own copies of the critic's parameters, so a module
+        built on the critic you passed them searches its initial weights. This one reads
+        the loss's parameters at every call (:class:`~torchrl_robust.modules.LossCritic`):
+        ``reduce="min"`` (default) searches ``min_i Q_i``, ``"first"`` Q1 alone.
+        ``kwargs`` are this class's keyword arguments.
+
+        Examples:
+            >>> import torch
+            >>> from torchrl.data import Bounded
+            >>> from torchrl.modules import MLP, Actor, ValueOperator
+            >>> from torchrl.objectives import TD3Loss
+            >>> spec = Bounded(-torch.ones(2), torch.ones(2))
+            >>> actor = Actor(MLP(in_features=3, out_features=2, num_cells=[8]), spec=spec)
+            >>> critic = ValueOperator(MLP(in_features=5, out_features=1, num_cells=[8]),
+            ...     in_keys=["observation", "action"])
+            >>> loss = TD3Loss(actor, critic, action_spec=spec)
+            >>> adversary = VertexAdversaryModule.from_loss(loss, spec, alpha=0.1, reduce="first")
+            >>> adversary.critic.num_critics
+            2
+        """
+        from torchrl_robust.modules.loss_critic import LossCritic
+
+        critic = LossCritic(loss, reduce=reduce, target=target, value_key=kwargs.pop("value_key", None))
+        return cls(critic, action_spec, alpha, search, value_key=critic.value_key, **kwargs)
 
     # ------------------------------------------------------------------ config
     @staticmethod
@@ -321,6 +372,9 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
         obs = tensordict.select(*self.observation_keys).detach()
         if not torch.compiler.is_compiling():  # data-dependent checks would break a compiled graph
             self._check_inputs(obs, flat_action)
+        if self.out_of_box == "clip":
+            # the env runs the clipped action (ActionMixTransform clips before mixing)
+            flat_action = flat_action.clamp(self.low.to(flat_action), self.high.to(flat_action))
         if obs.batch_dims > len(lead):
             obs = obs.reshape(*lead, -1)
         else:
@@ -334,7 +388,7 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
         return adversary.reshape(*batch_shape, self.action_dim), value.reshape(*batch_shape, 1)
 
     def _check_inputs(self, obs: TensorDictBase, action: torch.Tensor) -> None:
-        """A NaN state or an action outside the box has no worst vertex: say so instead of picking one."""
+        """A NaN state has no worst vertex, nor (with ``out_of_box="error"``) an action outside the box."""
         bad_obs = [
             k for k, v in obs.items(True, True) if v.is_floating_point() and not torch.isfinite(v).all()
         ]
@@ -343,13 +397,16 @@ class VertexAdversaryModule(AlphaReader, TensorDictModuleBase):
                 f"VertexAdversaryModule got non-finite input ({bad_obs or [self.action_key]}): the "
                 "critic's argmin is meaningless there; look for NaN/inf observations or actions upstream."
             )
+        if self.out_of_box == "clip":
+            return
         slack = 1e-5 * (self.high - self.low).clamp_min(1.0)
         if ((action < self.low - slack) | (action > self.high + slack)).any():
             worst = float(torch.maximum(self.low - action, action - self.high).max())
             raise ValueError(
                 f"VertexAdversaryModule got a protagonist action outside the action box (by up to "
                 f"{worst:.3g}; box low={self.low.tolist()}, high={self.high.tolist()}): mixing it with a "
-                "vertex leaves the box. Clip the action (TanhModule, or AdditiveGaussianModule(safe=True))."
+                "vertex leaves the box. Clip the action (TanhModule, or AdditiveGaussianModule(safe=True)), "
+                "or let the search clip it as the env does (out_of_box='clip', the default)."
             )
 
     def _critic_value(self, obs: TensorDictBase, action: torch.Tensor) -> torch.Tensor:

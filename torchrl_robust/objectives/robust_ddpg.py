@@ -16,7 +16,7 @@ from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule, as_alpha_sc
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 
-__all__ = ["RobustDDPGLoss", "bind_adversary"]
+__all__ = ["RobustDDPGLoss", "bind_adversary", "check_executed_action_key"]
 
 
 def bind_adversary(
@@ -63,6 +63,34 @@ def bind_adversary(
         loss.alpha_schedule = as_alpha_schedule(0.0 if adversary is None else 0.1 if alpha is None else alpha)
     if vertex is not None:
         vertex.alpha = loss.alpha_schedule  # the search mixes with the loss's α, always
+
+
+def check_executed_action_key(key: NestedKey) -> NestedKey:
+    """Refuses the root ``executed_action`` key, which holds the *previous* step's action.
+
+    :class:`~torchrl_robust.ActionMixTransform` records what the env ran under
+    ``("next", "executed_action")``; as an observation, ``step_mdp`` copies it to the
+    root of the following step, so a collected frame's root ``"executed_action"`` is the
+    action of the step before (zeros after a reset). Training on it is an off-by-one
+    error with no symptom, so the losses refuse it.
+
+    Examples:
+        >>> check_executed_action_key(("next", "executed_action"))
+        ('next', 'executed_action')
+        >>> check_executed_action_key("executed_action")
+        Traceback (most recent call last):
+            ...
+        ValueError: executed_action='executed_action' is the root key, ...
+    """
+    unravelled = unravel_key(key)
+    parts = (unravelled,) if isinstance(unravelled, str) else unravelled
+    if parts[-1] == "executed_action" and parts[0] != "next":
+        raise ValueError(
+            f"executed_action={key!r} is the root key, which ActionMixTransform fills with the "
+            "previous step's executed action (zeros after a reset): the critic would train on the "
+            f"wrong action. Use ('next', {parts[-1]!r}) (the default), the action this frame executed."
+        )
+    return key
 
 
 class RobustDDPGLoss(AlphaReader, DDPGLoss):
@@ -218,6 +246,12 @@ class RobustDDPGLoss(AlphaReader, DDPGLoss):
         bind_adversary(self, adversary, critic=value_network, alpha=alpha, delay_adversary=delay_adversary)
 
     # ------------------------------------------------------------------ config
+
+    def set_keys(self, **kwargs) -> None:
+        """As ``LossModule.set_keys``; refuses the root ``executed_action`` (stale by one step)."""
+        if kwargs.get("executed_action") is not None:
+            check_executed_action_key(kwargs["executed_action"])
+        super().set_keys(**kwargs)
 
     @property
     def has_adversary_network(self) -> bool:

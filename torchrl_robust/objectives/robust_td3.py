@@ -19,7 +19,7 @@ from torchrl_robust.modules.ensemble import num_seeds_of
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss
-from torchrl_robust.objectives.robust_ddpg import RobustDDPGLoss, bind_adversary
+from torchrl_robust.objectives.robust_ddpg import RobustDDPGLoss, bind_adversary, check_executed_action_key
 
 __all__ = ["ARTD3AdversaryLoss", "RobustTD3Loss", "action_spec_of"]
 
@@ -313,6 +313,12 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         return out
 
     # ------------------------------------------------------------------ config
+    def set_keys(self, **kwargs) -> None:
+        """As ``LossModule.set_keys``; refuses the root ``executed_action`` (stale by one step)."""
+        if kwargs.get("executed_action") is not None:
+            check_executed_action_key(kwargs["executed_action"])
+        super().set_keys(**kwargs)
+
     @property
     def has_adversary_network(self) -> bool:
         """Whether the adversary is a learned network (AR-TD3)."""

@@ -3,12 +3,29 @@
 from __future__ import annotations
 
 import csv
+import logging
 import os
 import uuid
 from pathlib import Path
 from typing import Any
 
-__all__ = ["MetricsLogger"]
+__all__ = ["MetricsLogger", "wandb_grouping"]
+
+log = logging.getLogger("torchrl_robust")
+
+
+def wandb_grouping(cfg) -> dict[str, Any]:
+    """A run's wandb ``group`` (one setting, all its seeds) and ``tags`` (algorithm, env, α, sweep).
+
+    Examples:
+        >>> from torchrl_robust.config import compose_config
+        >>> wandb_grouping(compose_config(["algo=ear_ddpg", "seed=3"]))
+        {'group': 'ear_ddpg-Hopper-v4-a0.1', 'tags': ['ear_ddpg', 'Hopper-v4', 'alpha=0.1']}
+    """
+    tags = [cfg.algo.name, cfg.env.name, f"alpha={cfg.alpha}"]
+    if cfg.seeds:
+        tags.append("seed-stacked")
+    return {"group": f"{cfg.algo.name}-{cfg.env.name}-a{cfg.alpha}", "tags": tags}
 
 
 class MetricsLogger:
@@ -29,6 +46,13 @@ class MetricsLogger:
             interrupted attempt, are dropped (``0`` drops them all; ``None`` keeps the file).
         name: the wandb run's display name.
         concurrent: other loggers of this process stay open meanwhile (one wandb run each).
+        group: the wandb group (runs of one setting across seeds: ``<algo>-<env>-a<alpha>``).
+        tags: wandb tags (algorithm, env, ...), for filtering in the UI.
+
+    An offline wandb run logs, once, how to upload it: each launch of a run (a resume
+    too) writes its own ``wandb/offline-run-*`` folder under the same run id, and
+    ``wandb sync --id <id> <run dir>/wandb/offline-run-*`` uploads them into one run, in
+    order of their start time.
     """
 
     def __init__(
@@ -42,6 +66,8 @@ class MetricsLogger:
         resume_step: int | None = None,
         name: str | None = None,
         concurrent: bool = False,
+        group: str | None = None,
+        tags: list[str] | None = None,
     ) -> None:
         self.run_dir = Path(run_dir)
         self.backend = backend
@@ -70,8 +96,16 @@ class MetricsLogger:
                 resume="allow",
                 # several runs open at once in one process (a seed-stacked job: one per seed)
                 reinit="create_new" if concurrent else "default",
+                group=group,
+                tags=tags,
                 settings=wandb.Settings(silent=True),
             )
+            if mode == "offline":
+                log.info(
+                    "wandb: offline run %s in %s; upload it later with: wandb sync --id %s %s",
+                    self._wandb.id, self.run_dir / "wandb", self._wandb.id,
+                    self.run_dir / "wandb" / "offline-run-*",
+                )  # fmt: skip
 
     def _wandb_id(self) -> str:
         # One wandb run per run directory, also across resumes.

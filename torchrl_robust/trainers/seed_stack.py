@@ -22,12 +22,18 @@ Each seed writes the run folder a single run with ``seed=s`` would write, ``<job
 (its own slice of the networks, losses, optimiser states and replay buffer, in the single-run
 layout), so evaluation, the record and the report read them unchanged. A job resumes by
 loading its ``S`` seeds' checkpoints and stacking them again.
+
+Those checkpoints are ``S`` saves, one after another, not one atomic step, so a job resumes
+from the newest frame at which **every** seed has a valid checkpoint (a kill between two
+seeds' saves, or one seed's damaged checkpoint, costs at most one checkpoint interval), and a
+seed prunes its older checkpoints only once every seed has written the new one: until then
+each seed keeps the previous common frame.
 """
 
 from __future__ import annotations
 
-import json
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +54,17 @@ from torchrl_robust.config import (
 from torchrl_robust.modules.ensemble import StackedMLP, stack_modules, unstack_module
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 from torchrl_robust.objectives import ForeachSoftUpdate
-from torchrl_robust.trainers.checkpoint import CheckpointManager, get_rng_state, set_rng_state
+from torchrl_robust.trainers.checkpoint import (
+    BUFFER_FILE,
+    STATE_FILE,
+    CheckpointError,
+    CheckpointManager,
+    CheckpointWarning,
+    checkpoint_frames,
+    get_rng_state,
+    read_result,
+    set_rng_state,
+)
 from torchrl_robust.trainers.factories import (
     Agent,
     make_agent,
@@ -60,11 +76,13 @@ from torchrl_robust.trainers.factories import (
     resolve_device,
 )
 from torchrl_robust.trainers.lock import RunLock
-from torchrl_robust.trainers.metrics import MetricsLogger
+from torchrl_robust.trainers.messages import announce_start
+from torchrl_robust.trainers.metrics import MetricsLogger, wandb_grouping
 from torchrl_robust.trainers.seed_buffer import make_seed_replay_buffer, single_seed_buffer
 from torchrl_robust.trainers.trainer import (
     RunState,
     Trainer,
+    _interrupted_during_final_evaluation,
     _seed_everything,
     _StopFlag,
     _write_json,
@@ -107,6 +125,23 @@ def _per_seed(x: torch.Tensor, num_seeds: int) -> torch.Tensor:
     if x.ndim < 2 or x.shape[-2] != num_seeds:
         raise ValueError(f"expected a [..., {num_seeds}, batch] tensor, got shape {list(x.shape)}.")
     return x.movedim(-2, 0).reshape(num_seeds, -1).mean(-1)
+
+
+def _valid_by_frame(folders: list[list[Path]], rejected: list[dict[Path, str]]) -> list[dict[int, Path]]:
+    """Per seed: frame -> the newest of its folders at that frame that is not rejected."""
+    out = []
+    for fs, bad in zip(folders, rejected, strict=True):
+        by_frame: dict[int, Path] = {}
+        for path in fs:  # newest first: a later revision at one frame wins
+            if path not in bad:
+                by_frame.setdefault(checkpoint_frames(path), path)
+        out.append(by_frame)
+    return out
+
+
+def _common_frames(valid: list[dict[int, Path]]) -> list[int]:
+    """The frames every seed has a valid checkpoint at, newest first."""
+    return sorted(set(valid[0]).intersection(*valid[1:]), reverse=True)
 
 
 def _single_key(key: str) -> str:
@@ -244,6 +279,9 @@ class SeedStackTrainer(Trainer):
         self.checkpoints = [CheckpointManager(d / "checkpoints") for d in self.seed_dirs]
         self.state = RunState(next_eval=cfg.train.eval_every, next_checkpoint=cfg.train.checkpoint_every)
         self.seed_states = [RunState() for _ in self.seeds]
+        # the job's checkpoints written by every seed, newest first, one path per seed: what the
+        # seeds keep on disk (a seed's own newest checkpoint may not be one of them yet)
+        self.committed: list[list[Path]] = []
         self.log_acc: dict[str, list[list[float]]] = {}
         self.last_sample: TensorDictBase | None = None
         self._compute_losses = compiled(self._losses, cfg.compile)
@@ -273,8 +311,8 @@ class SeedStackTrainer(Trainer):
         return Agent(actor, critic, adversary, attack, spec)
 
     def latest_checkpoint(self) -> Path | None:
-        """Seed 0's newest checkpoint (every seed has one at the same frame)."""
-        return self.checkpoints[0].latest_path
+        """Seed 0's checkpoint of the newest frame every seed has saved (``None`` before the first)."""
+        return self.committed[0][0] if self.committed else None
 
     def seed_agent(self, index: int) -> Agent:
         """Seed ``index``'s networks as a single run's :class:`Agent` (copies, for evaluation)."""
@@ -402,35 +440,139 @@ class SeedStackTrainer(Trainer):
         }
 
     def save_checkpoint(self) -> list[Path]:
-        """Writes every seed's single-seed checkpoint (with its own replay rows) into its run folder."""
-        return [
+        """Writes every seed's single-seed checkpoint (with its own replay rows) into its run folder.
+
+        Every seed writes before any prunes: a kill between two seeds' saves leaves each seed
+        the previous common frame to resume from (:meth:`load_seed_checkpoints`). Then each
+        seed keeps exactly the job's last ``keep`` common checkpoints.
+        """
+        paths = [
             manager.save(
                 self.seed_state_dict(i),
                 self.state.frames,
                 single_seed_buffer(self.buffer, i, self.cfg.optim.batch_size),
+                prune=False,
             )
             for i, manager in enumerate(self.checkpoints)
         ]
+        self.committed = [paths, *self.committed][: self.checkpoints[0].keep]
+        self.retain_committed()
+        return paths
 
-    def load_seed_checkpoints(self) -> dict[str, Any] | None:
-        """Restores all ``S`` seeds from their newest checkpoints; ``None`` when no seed has one.
+    def retain_committed(self) -> None:
+        """Removes each seed's checkpoints that are not among the job's last ``keep`` common ones."""
+        for i, manager in enumerate(self.checkpoints):
+            manager.retain([common[i].name for common in self.committed])
+
+    def _common_checkpoints(self, buffers: list) -> tuple[list[dict[str, Any]], list[Path]] | None:
+        """Loads every seed's checkpoint at the newest frame all seeds hold a valid one of.
+
+        Fills ``buffers`` (one single-seed buffer per seed); sets :attr:`committed`. Warns
+        (:class:`CheckpointWarning`) naming each newer checkpoint left unused and why.
+
+        Returns:
+            ``(states, folders)``; ``None`` when no seed has a checkpoint, or when some seed has
+            none at all (a kill during the job's first save: the job starts again, as a single
+            run killed before its first checkpoint does).
 
         Raises:
-            RuntimeError: some seeds have a checkpoint and others not, or at different frames.
+            CheckpointError: every seed has checkpoints, but no frame is valid for all of them.
+        """
+        folders = [m.folders() for m in self.checkpoints]
+        if not any(folders):
+            return None
+        # sizes first (free); the full check (SHA-256) runs on the frame chosen only
+        only = (STATE_FILE, BUFFER_FILE)
+        rejected = [
+            {p: reason for p in fs if (reason := m.verify(p, hashes=False, only=only)) is not None}
+            for m, fs in zip(self.checkpoints, folders, strict=True)
+        ]
+        while common := _common_frames(valid := _valid_by_frame(folders, rejected)):
+            chosen = [by_frame[common[0]] for by_frame in valid]
+            states = []
+            for manager, path, bad, buffer in zip(self.checkpoints, chosen, rejected, buffers, strict=True):
+                try:
+                    states.append(manager.read(path, buffer))
+                    if (saved := states[-1]["run_state"]["frames"]) != common[0]:
+                        raise CheckpointError(f"{STATE_FILE} is at frame {saved}, its name says {common[0]}")
+                except CheckpointError as err:
+                    bad[path] = str(err)  # and the next common frame is tried
+                    break
+            else:
+                self._warn_unused(folders, rejected, valid, chosen)
+                keep = self.checkpoints[0].keep
+                self.committed = [[by_frame[f] for by_frame in valid] for f in common[:keep]]
+                return states, chosen
+        listing = "; ".join(
+            f"seed {seed}: "
+            + (", ".join(f"{p.name} ({bad.get(p, 'valid')})" for p in fs) if fs else "no checkpoint")
+            for seed, fs, bad in zip(self.seeds, folders, rejected, strict=True)
+        )
+        if not all(folders):
+            warnings.warn(
+                f"seed-stacked job {self.run_dir}: some seed has no checkpoint yet ({listing}), so no frame "
+                "is saved by every seed (a kill during the job's first save): the job starts again from "
+                "frame 0, and the seeds' older checkpoints are removed at its first save.",
+                CheckpointWarning,
+                stacklevel=3,
+            )
+            return None
+        raise CheckpointError(
+            f"no frame at which every seed of the job {self.run_dir} has a valid checkpoint: {listing}. "
+            "Restore a copy of the damaged files, or move the seeds' checkpoints/ folders away to start "
+            "the job again (seed folders trained as separate runs, not by one job, resume as single runs)."
+        )
+
+    def _warn_unused(
+        self,
+        folders: list[list[Path]],
+        rejected: list[dict[Path, str]],
+        valid: list[dict[int, Path]],
+        chosen: list[Path],
+    ) -> None:
+        """Warns naming each seed's checkpoint newer than the frame the job resumes from, and why."""
+        frame, unused = checkpoint_frames(chosen[0]), []
+        for seed, fs, bad, path in zip(self.seeds, folders, rejected, chosen, strict=True):
+            for newer in fs[: fs.index(path)]:
+                at = checkpoint_frames(newer)
+                if at == frame:
+                    continue  # an older revision at the same frame: not newer
+                lacking = [s for s, by_frame in zip(self.seeds, valid, strict=True) if at not in by_frame]
+                why = bad.get(newer) or (
+                    f"seed(s) {lacking} have no valid checkpoint at frame {at}: a kill between two saves?"
+                    if lacking
+                    else "another seed's checkpoint at that frame failed its full check"
+                )
+                unused.append(f"seed {seed} {newer.name} ({why})")
+        if unused:
+            warnings.warn(
+                f"seed-stacked job {self.run_dir}: every seed resumes from frame {frame}, the newest frame "
+                f"at which each has a valid checkpoint; newer ones not used: {'; '.join(unused)}.",
+                CheckpointWarning,
+                stacklevel=4,
+            )
+
+    def load_seed_checkpoints(self) -> dict[str, Any] | None:
+        """Restores all ``S`` seeds from the newest frame at which each has a valid checkpoint.
+
+        Seeds save one after another, so a kill between two saves, or one seed's damaged
+        checkpoint, leaves some seeds newer ones: those are passed over (a
+        :class:`CheckpointWarning` names them) for the newest frame common to all.
+
+        Returns:
+            The ``resumed`` entry of ``result.json``; ``None`` when there is nothing to resume
+            (no seed has a checkpoint, or some seed has none yet).
+
+        Raises:
+            CheckpointError: every seed has checkpoints but no frame is valid for all of them
+                (each seed's checkpoints and their reasons are listed).
         """
         S, batch = self.num_seeds, self.cfg.optim.batch_size
         single_buffers = [single_seed_buffer(self.buffer, 0, batch) for _ in range(S)]
-        loaded = [m.load(b) for m, b in zip(self.checkpoints, single_buffers, strict=True)]
-        if all(x is None for x in loaded):
+        found = self._common_checkpoints(single_buffers)
+        if found is None:
             return None
-        frames = [None if x is None else x[0]["run_state"]["frames"] for x in loaded]
-        if len(set(frames)) != 1:
-            found = dict(zip(self.seeds, frames, strict=True))
-            raise RuntimeError(
-                f"the seeds of {self.run_dir} have checkpoints at different frames ({found}): they were "
-                "not written by one seed-stacked job; resume them as single runs, or move them away."
-            )
-        states = [x[0] for x in loaded]
+        states, paths = found
         self.state = RunState(**states[0]["run_state"])
         for seed_state, state in zip(self.seed_states, states, strict=True):
             for k in _PER_SEED_FIELDS:
@@ -455,8 +597,8 @@ class SeedStackTrainer(Trainer):
                 self.slicer.join_optimiser(opt, [s["optimisers"][key] for s in states], param_dims)
             )
         self.buffer.empty()
-        rows = [b.storage._storage[: len(b)] for b in single_buffers]
-        if len(rows[0]):
+        if len(single_buffers[0]):  # an empty LazyTensorStorage has no tensors to slice yet
+            rows = [b.storage._storage[: len(b)] for b in single_buffers]
             self.buffer.extend(torch.stack(rows, 1))
         self.buffer._writer.load_state_dict(single_buffers[0]._writer.state_dict())
         set_rng_state(states[0]["rng"])
@@ -466,7 +608,7 @@ class SeedStackTrainer(Trainer):
             "frame": self.state.frames,
             "updates": self.state.updates,
             "buffer_size": len(self.buffer),
-            "checkpoint": loaded[0][1].name,
+            "checkpoint": paths[0].name,
         }
 
 
@@ -509,15 +651,14 @@ def train_seeds(cfg: Config, job_dir: str | Path) -> list[dict[str, Any]]:
             lock.__exit__(None, None, None)
 
 
-def _read_complete(path: Path) -> dict[str, Any] | None:
-    if not path.exists():
-        return None
-    result = json.loads(path.read_text())
-    return result if result.get("status") == "complete" else None
+def _read_complete(run_dir: Path) -> dict[str, Any] | None:
+    # a torn result.json warns and counts as missing: the job rebuilds it from the final checkpoint
+    result = read_result(run_dir)
+    return result if result is not None and result.get("status") == "complete" else None
 
 
 def _train_seeds(cfg: Config, job_dir: Path, seed_dirs: list[Path]) -> list[dict[str, Any]]:
-    done = [_read_complete(d / "result.json") for d in seed_dirs]
+    done = [_read_complete(d) for d in seed_dirs]
     if all(done):
         if not cfg.resume:
             raise FileExistsError(
@@ -541,6 +682,7 @@ def _train_seeds(cfg: Config, job_dir: Path, seed_dirs: list[Path]) -> list[dict
     for seed_cfg, d in zip(trainer.seed_cfgs, seed_dirs, strict=True):
         OmegaConf.save(config_to_dict(seed_cfg), d / "config.yaml")
     resumed = trainer.load_seed_checkpoints() if cfg.resume else None
+    announce_start(cfg, job_dir, trainer.algorithm.label, resumed)
     resume_step = 0 if resumed is None else resumed["frame"]
     loggers = _SeedLoggers(
         [
@@ -553,6 +695,7 @@ def _train_seeds(cfg: Config, job_dir: Path, seed_dirs: list[Path]) -> list[dict
                 resume_step=resume_step,
                 name=f"{cfg.algo.name}-{cfg.env.name}-a{cfg.alpha}-s{seed_cfg.seed}",
                 concurrent=True,
+                **wandb_grouping(cfg),
             )
             for seed_cfg, d in zip(trainer.seed_cfgs, seed_dirs, strict=True)
         ]
@@ -568,6 +711,9 @@ def _train_seeds(cfg: Config, job_dir: Path, seed_dirs: list[Path]) -> list[dict
                     seed_state.final_metrics = m
                 loggers.log(trainer.state.frames, metrics)
                 trainer.save_checkpoint()
+                status = _interrupted_during_final_evaluation(stop, status)
+            else:  # resumed from the final checkpoint: no save prunes what a kill left beside it
+                trainer.retain_committed()
     finally:
         loggers.close()
     timing = trainer.timing()

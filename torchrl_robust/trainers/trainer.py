@@ -18,7 +18,6 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl import timeit
 from torchrl.envs.utils import ExplorationType, set_exploration_type
-from tqdm.auto import tqdm
 
 from torchrl_robust.algorithms import make_algorithm
 from torchrl_robust.config import (
@@ -32,7 +31,7 @@ from torchrl_robust.config import (
 )
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.objectives import ForeachSoftUpdate
-from torchrl_robust.trainers.checkpoint import CheckpointManager, get_rng_state, set_rng_state
+from torchrl_robust.trainers.checkpoint import CheckpointManager, get_rng_state, read_result, set_rng_state
 from torchrl_robust.trainers.evaluation import attack_drop, critic_calibration, run_episodes
 from torchrl_robust.trainers.factories import (
     make_agent,
@@ -47,7 +46,14 @@ from torchrl_robust.trainers.factories import (
     sample_batch,
 )
 from torchrl_robust.trainers.lock import RunLock
-from torchrl_robust.trainers.metrics import MetricsLogger
+from torchrl_robust.trainers.messages import (
+    LearningClock,
+    announce_start,
+    log,
+    progress_bar,
+    start_learning_bar,
+)
+from torchrl_robust.trainers.metrics import MetricsLogger, wandb_grouping
 
 __all__ = ["RunState", "Trainer", "train", "training_alpha"]
 
@@ -225,10 +231,37 @@ def _seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
+def _strict_json(value: Any) -> Any:
+    """NaN and infinities as ``null``: strict JSON parsers (JavaScript, ``jq``, Go) reject them."""
+    if isinstance(value, dict):
+        return {k: _strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict_json(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
 def _write_json(path: Path, payload: dict[str, Any]) -> None:
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(payload, indent=2, default=float))
+    text = json.dumps(_strict_json(json.loads(json.dumps(payload, default=float))), indent=2, allow_nan=False)
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())  # a power cut leaves the previous file or this one, never an empty one
     os.replace(tmp, path)
+
+
+def _interrupted_during_final_evaluation(stop: _StopFlag, status: str) -> str:
+    """A signal that arrived during the final evaluation still ends the run with code 130.
+
+    The final checkpoint (with the final metrics) is written by then: the rerun writes
+    ``result.json`` from it without evaluating again.
+    """
+    if stop.signum is None:
+        return status
+    log.warning("interrupted during the final evaluation: final checkpoint written; rerun to finish")
+    return "interrupted"
 
 
 class _StopFlag:
@@ -505,25 +538,30 @@ class Trainer:
         if s.frames >= cfg.train.total_frames:
             return "complete"  # resumed from the final checkpoint: nothing left to collect
         collector = self.make_collector()
-        pbar = tqdm(total=cfg.train.total_frames, initial=s.frames, unit="frames", disable=None)
+        pbar = progress_bar(cfg, s.frames)
+        clock = LearningClock(cfg, s.frames)
         postfix: dict[str, float] = {}
         status = "complete"
         tick = time.perf_counter()
         try:
             for data in collector:
                 self.step(data, collector, tick)
+                was_learning = clock.learning
+                clock.update(s.frames)
+                if clock.learning and not was_learning:
+                    start_learning_bar(pbar)
                 pbar.update(self.frames_of(data))
                 if s.frames >= s.next_log or s.frames >= cfg.train.total_frames:
                     s.next_log = s.frames + cfg.train.log_every
                     metrics = self.train_metrics()
                     if (value := self.progress(metrics, "train/episode_return")) is not None:
-                        postfix["train"] = round(value, 1)
+                        postfix["train_return"] = round(value, 1)
                     logger.log(s.frames, metrics)
                 # the final evaluation happens after the loop, once
                 if cfg.train.eval_every and s.next_eval <= s.frames < cfg.train.total_frames:
                     s.next_eval += cfg.train.eval_every
                     metrics = self.run_evaluation()
-                    postfix["eval"] = round(self.progress(metrics, "eval/return"), 1)
+                    postfix["eval_return"] = round(self.progress(metrics, "eval/return"), 1)
                     logger.log(s.frames, metrics)
                 pbar.set_postfix(postfix, refresh=False)
                 if s.frames >= s.next_checkpoint and s.frames < cfg.train.total_frames:
@@ -565,8 +603,8 @@ def _train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, An
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     result_path = run_dir / "result.json"
-    if result_path.exists():
-        previous = json.loads(result_path.read_text())
+    # a torn result.json warns and counts as missing: it is rebuilt from the final checkpoint below
+    if (previous := read_result(run_dir)) is not None:
         if previous.get("status") == "complete":
             if not cfg.resume:
                 raise FileExistsError(
@@ -596,6 +634,7 @@ def _train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, An
             "buffer_size": len(trainer.buffer),
             "checkpoint": loaded[1].name,
         }
+    announce_start(cfg, run_dir, trainer.algorithm.label, resumed)
     resumed_from = None if resumed is None else resumed["frame"]
     logger = MetricsLogger(
         run_dir,
@@ -605,6 +644,7 @@ def _train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, An
         mode=cfg.logger.mode,
         resume_step=resumed_from or 0,  # rows past the restart point (or all, without a checkpoint) go
         name=f"{cfg.algo.name}-{cfg.env.name}-a{cfg.alpha}-s{cfg.seed}",
+        **wandb_grouping(cfg),
     )
     try:
         with _StopFlag() as stop:
@@ -615,6 +655,7 @@ def _train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, An
                 trainer.state.final_metrics = trainer.run_evaluation()
                 logger.log(trainer.state.frames, trainer.state.final_metrics)
                 trainer.save_checkpoint()
+                status = _interrupted_during_final_evaluation(stop, status)
     finally:
         logger.close()
     result = run_result(
