@@ -246,11 +246,11 @@ def test_resume_is_announced(tmp_path, caplog):
     cfg = compose_config([*tiny_run(frames=1000, random_frames=200, checkpoint_every=500), "logger=none"])
     train(cfg, tmp_path)
     (tmp_path / "result.json").unlink()
-    final = max((tmp_path / "checkpoints").glob("checkpoint-1000*"))
+    final = max((tmp_path / "checkpoints").glob("checkpoint-*1000"))
     import shutil
 
     shutil.rmtree(final)  # as if killed before the final checkpoint: resume from frame 500
     with caplog.at_level(logging.INFO, logger="torchrl_robust"):
         train(cfg, tmp_path)
-    assert "resumed from checkpoint-500 (500 frames," in caplog.text
+    assert re.search(r"resumed from checkpoint-0*500 \(500 frames,", caplog.text), caplog.text
     assert "transitions in the replay buffer" in caplog.text
