@@ -39,8 +39,9 @@ hydra:
     # Evaluation jobs (checkpoint=...) go under outputs/eval/, never into a training run's folder.
     dir: ${trr_run_dir:${oc.select:checkpoint,null},${env.name},${algo.name},${hydra:job.override_dirname}}
   sweep:
-    dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra:job.num}_${trr_dirname:${hydra:job.override_dirname}}
+    # same sweep command -> same folders -> rerunning it resumes every unfinished job
+    dir: ${trr_sweep_dir:${hydra.overrides.task}}
+    subdir: ${trr_job_dir:${hydra:job.num},${oc.select:checkpoint,null},${hydra:job.override_dirname}}
   job:
     config:
       override_dirname:

@@ -105,8 +105,10 @@ def remove_fresh_run_dir(run_dir: str | Path, stop_at: str | Path | None = None)
     shutil.rmtree(run_dir)
     stop = Path(stop_at or Path.cwd()).resolve()
     parent = run_dir.resolve().parent
-    while parent != stop and stop in parent.parents and not any(parent.iterdir()):
-        parent.rmdir()
+    # a multirun's folder holding only Hydra's multirun.yaml goes too
+    only_hydra = {"multirun.yaml"}
+    while parent != stop and stop in parent.parents and {q.name for q in parent.iterdir()} <= only_hydra:
+        shutil.rmtree(parent)
         parent = parent.parent
     return True
 

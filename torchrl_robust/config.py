@@ -648,6 +648,51 @@ def register_configs() -> None:
         OmegaConf.register_new_resolver("trr_basename", lambda path: Path(str(path)).name)
     if not OmegaConf.has_resolver("trr_run_dir"):
         OmegaConf.register_new_resolver("trr_run_dir", run_dir_name)
+    if not OmegaConf.has_resolver("trr_sweep_dir"):
+        OmegaConf.register_new_resolver("trr_sweep_dir", sweep_dir_name)
+    if not OmegaConf.has_resolver("trr_job_dir"):
+        OmegaConf.register_new_resolver("trr_job_dir", job_dir_name)
+
+
+# command-line keys that do not change what a sweep computes: left out of its folder's name
+_SWEEP_NAME_IGNORED = (
+    "hydra/launcher",
+    "hydra.launcher.n_jobs",
+    "logger",
+    "logger.mode",
+    "device",
+    "threads",
+)
+
+
+def sweep_dir_name(task_overrides: list[str] | None) -> str:
+    """The default ``hydra.sweep.dir``: a function of the sweep's command line, so a rerun resumes it.
+
+    Each job's folder is a function of its own overrides too (:func:`job_dir_name`), and a
+    training job resumes from its folder: rerunning a ``-m`` command continues every
+    unfinished job and skips the finished ones (evaluation jobs reuse their ``grid.json``).
+
+    Examples:
+        >>> sweep_dir_name(["algo=ddpg,ear_ddpg", "seed=0,1", "hydra/launcher=local"])
+        'outputs/multirun/algo-ddpg_ear_ddpg__seed-0_1'
+        >>> sweep_dir_name([])
+        'outputs/multirun/default'
+    """
+    kept = [o for o in task_overrides or [] if o.partition("=")[0].lstrip("+~") not in _SWEEP_NAME_IGNORED]
+    return f"outputs/multirun/{short_dirname('__'.join(sorted(kept)).replace('=', '-'))}"
+
+
+def job_dir_name(num: int, checkpoint: str | None, overrides: str) -> str:
+    """A multirun job's folder under the sweep: ``<num>_<overrides>``, led by the run it evaluates.
+
+    Examples:
+        >>> job_dir_name(0, None, "algo-ddpg__seed-1")
+        '0_algo-ddpg__seed-1'
+        >>> job_dir_name(2, "outputs/runs/Hopper-v4/ddpg/seed-1", "grid.episodes-2")
+        '2_seed-1__grid.episodes-2'
+    """
+    name = overrides if not checkpoint else "__".join(p for p in (Path(str(checkpoint)).name, overrides) if p)
+    return f"{num}_{short_dirname(name)}"
 
 
 def run_dir_name(checkpoint: str | None, env: str, algo: str, overrides: str) -> str:
