@@ -254,3 +254,36 @@ def test_resume_is_announced(tmp_path, caplog):
         train(cfg, tmp_path)
     assert re.search(r"resumed from checkpoint-0*500 \(500 frames,", caplog.text), caplog.text
     assert "transitions in the replay buffer" in caplog.text
+
+
+def test_a_signal_during_the_final_evaluation_ends_with_interrupted_and_the_rerun_finishes(
+    tmp_path, monkeypatch
+):
+    import json
+    import os
+    import signal
+
+    from conftest import tiny_run
+
+    from torchrl_robust.config import compose_config
+    from torchrl_robust.trainers import train
+    from torchrl_robust.trainers.trainer import Trainer
+
+    cfg = compose_config([*tiny_run(frames=600, random_frames=200), "logger=csv"])
+    original = Trainer.run_evaluation
+
+    def signalled(self):
+        out = original(self)
+        if self.state.frames >= self.cfg.train.total_frames:
+            os.kill(os.getpid(), signal.SIGTERM)  # Ctrl-C while the final episodes run
+        return out
+
+    monkeypatch.setattr(Trainer, "run_evaluation", signalled)
+    first = train(cfg, tmp_path)
+    assert first["status"] == "interrupted" and not (tmp_path / "result.json").exists()
+    monkeypatch.setattr(Trainer, "run_evaluation", original)
+    rows = (tmp_path / "metrics.csv").read_text()
+    second = train(cfg, tmp_path)
+    assert second["status"] == "complete" and second["final_eval_return"] == first["final_eval_return"]
+    assert (tmp_path / "metrics.csv").read_text() == rows  # no second final evaluation
+    assert json.loads((tmp_path / "result.json").read_text())["status"] == "complete"

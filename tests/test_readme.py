@@ -115,3 +115,15 @@ def test_benchmark_commands_run(tmp_path):
     parity = json.loads(out.read_text())
     assert {r["side"] for r in parity["rows"]} == {"project", "hand"}
     assert all(math.isfinite(r["return"]) and r["episode_length"] >= 1 for r in parity["rows"])
+
+
+def test_command_1s_time_is_the_benchmarks():
+    """The time next to command 1 is the EAR-DDPG benchmark's rate over the main job's learning frames."""
+    rows = json.loads((ROOT / "benchmarks" / "results_hopper_cpu.json").read_text())["rows"]
+    rate = next(r["sec_per_1k_median"] for r in rows if r["case"] == "ear")
+    comment = " ".join(
+        line for line in (ROOT / "README.md").read_text().splitlines() if line.startswith(("#    ", "# 1."))
+    )
+    assert f"{rate:.1f} s / 1k learning frames" in comment
+    hours = rate * (1_000_000 - 10_000) / 1000 / 3600
+    assert f"about {round(hours)} h" in comment

@@ -139,6 +139,14 @@ def plot_mass_curves(rows: list[dict], out: str | Path, friction: float = 1.0) -
     return path
 
 
+# titles for the metric keys the reports plot (others keep their key)
+_CURVE_TITLES = {
+    "eval/return": "Learning curves: deterministic return at nominal dynamics",
+    "eval/q_bias_ratio": "Critic calibration: Q(s, π(s)) / realised discounted return",
+    "eval/q_bias": "Critic calibration: Q(s, π(s)) − realised discounted return",
+}
+
+
 def plot_learning_curves(
     run_dirs: dict[str, list[Path]],
     out: str | Path,
@@ -189,8 +197,10 @@ def plot_learning_curves(
     ax.set_ylim(min(seen) - margin, max(seen) + margin)
     ax.set_xlabel("frames")
     ax.set_ylabel(ylabel)
-    ax.set_title(f"{key} (band: 95% CI over seeds, clipped to the runs' range)", fontsize=9)
-    ax.legend()
+    title = _CURVE_TITLES.get(key, key)
+    ax.set_title(f"{title}\n(mean over seeds; band: 95% CI, clipped to the runs' range)", fontsize=9)
+    # beside the axes, not over the curves
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize=8)
     path = Path(out) / name
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
