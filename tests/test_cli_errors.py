@@ -76,7 +76,7 @@ def test_check_command_line_accepts_sweeps_and_points_to_env_name():
     ):
         check_command_line(["env=Hopper-v4,InvertedPendulum-v3"], conf)
     with pytest.raises(UsageError, match="not a plain id"):
-        check_command_line(["++algo.name=a/b"], conf)
+        check_command_line(["++algo.name=a/../b"], conf)
 
 
 def test_remove_fresh_run_dir_keeps_a_folder_that_holds_a_run(tmp_path):

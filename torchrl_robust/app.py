@@ -39,7 +39,7 @@ __all__ = [
 
 # config keys whose values become parts of the run folder's path (conf/config.yaml's hydra.run.dir)
 PATH_KEYS = ("env.name", "algo.name")
-_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.:-]*")
+_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.:/-]*")  # gymnasium ids may hold a namespace: "ns/Name-v0"
 # what Hydra itself writes into a job folder before the task function runs
 _HYDRA_FILES = {".hydra", "run.log"}
 
@@ -78,8 +78,8 @@ def check_command_line(argv: Sequence[str], conf_dir: str | Path) -> None:
             choice = choice.strip()
             if key in PATH_KEYS and choice and not (_ID.fullmatch(choice) and ".." not in choice):
                 raise UsageError(
-                    f"{key}={choice!r} is not a plain id (letters, digits, '_', '.', ':', '-'; no '..' or "
-                    f"'/'): it names the run folder, so it may not leave outputs/. Example: {key}="
+                    f"{key}={choice!r} is not a plain id (letters, digits and _ . : - /, no '..'): "
+                    f"it names the run folder, so it may not leave outputs/. Example: {key}="
                     f"{'Hopper-v4' if key == 'env.name' else 'ear_ddpg'}."
                 )
             group = conf_dir / "env"
@@ -140,7 +140,7 @@ def describe(result: dict, started_at: float) -> str:
         ...      "finished_at": 10.0}
         >>> describe(r, started_at=20.0)[:60]
         'already complete: ddpg on Hopper-v4, seed 0, 2,000 frames, e'
-        >>> describe(r, started_at=0.0)[-48:]
+        >>> describe(r, started_at=0.0)[-47:]
         'eval return 123.5, Q/MC 1.23, 7.89 s / 1k steps'
     """
 

@@ -708,16 +708,13 @@ def run_dir_name(checkpoint: str | None, env: str, algo: str, overrides: str) ->
         >>> run_dir_name("outputs/runs/Hopper-v4/ddpg/seed-1", "Hopper-v4", "ear_ddpg", "").split("/")[:2]
         ['outputs', 'eval']
     """
-    if (
-        not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.:/-]*", str(env))
-        or ".." in str(env)
-        or str(env).startswith("/")
-    ):
-        # the run folder is built from it before any validation: never let it leave outputs/
-        raise ValueError(
-            f"env.name={env!r} is not a gymnasium id (like 'Hopper-v4'): refusing to make a run folder "
-            "from it."
-        )
+    for key, value in (("env.name", env), ("algo.name", algo)):
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.:/-]*", str(value)) or ".." in str(value):
+            # the run folder is built from it before any validation: never let it leave outputs/
+            # (run.py refuses such a value earlier, in one line: torchrl_robust.app.check_command_line)
+            raise ValueError(
+                f"{key}={value!r} is not a plain id (like 'Hopper-v4'): refusing to make a run folder of it."
+            )
     if checkpoint:
         digest = hashlib.sha1(str(Path(checkpoint).resolve()).encode()).hexdigest()[:8]
         return f"outputs/eval/{short_dirname(Path(checkpoint).name, 48)}-{digest}/{short_dirname(overrides)}"
