@@ -409,7 +409,9 @@ def plot(summary: dict, path: Path) -> None:
             if c is None:
                 continue
             x = np.array(c["frames"]) / 1000
-            ax.plot(x, c["mean"], color=colours[impl], label=f"{labels[impl]} ({len(c['seeds'])} seeds)")
+            n = len(c["seeds"])
+            label = f"{labels[impl]} ({n} seed{'s' if n != 1 else ''})"
+            ax.plot(x, c["mean"], color=colours[impl], label=label)
             lo, hi = np.array(c["ci"]).T
             if np.isfinite(lo).any():
                 ax.fill_between(x, lo, hi, color=colours[impl], alpha=0.2, linewidth=0)

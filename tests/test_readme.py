@@ -127,3 +127,11 @@ def test_command_1s_time_is_the_benchmarks():
     assert f"{rate:.1f} s / 1k learning frames" in comment
     hours = rate * (1_000_000 - 10_000) / 1000 / 3600
     assert f"about {round(hours)} h" in comment
+
+
+def test_readmes_reference_parity_rows_are_the_generated_ones():
+    """The README's side-by-side table is benchmarks/reference_parity/results.md's, row for row."""
+    generated = (ROOT / "benchmarks" / "reference_parity" / "results.md").read_text().splitlines()
+    rows = [line for line in generated if line.startswith("| TD3 |") or line.startswith("| DDPG |")]
+    readme = (ROOT / "README.md").read_text().splitlines()
+    assert rows and all(row in readme for row in rows)
