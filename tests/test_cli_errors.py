@@ -21,7 +21,7 @@ BAD_COMMANDS = [
     (["env=Hopper-v6"], "env=Hopper-v6 has no config (conf/env/Hopper-v6.yaml); shipped: "),
     (["train.total_frames=0"], "train.total_frames=0 must be positive"),
     (["alpha=nan"], "alpha=nan is outside [0, 1]"),
-    (["+algo.alpah=0.1"], "unknown config key(s) ['algo.alpah (did you mean algo.alpha_curriculum?)']"),
+    (["+algo.alpah=0.1"], "unknown config key(s) ['algo.alpah']"),
     (["env=Humanoid-v4"], "use algo.search=auto"),
     (
         ["algo=ear_ddpg", "algo.name=ddpg"],

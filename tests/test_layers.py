@@ -13,6 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "torchrl_robust"
 
 # a layer may import its own layer and the ones listed after it, never one before it
 LAYERS = [
+    ("app",),  # what run.py does around Hydra
     ("evaluation",),
     ("trainers",),
     ("algorithms",),

@@ -79,8 +79,7 @@ def check_command_line(argv: Sequence[str], conf_dir: str | Path) -> None:
             if key in PATH_KEYS and choice and not (_ID.fullmatch(choice) and ".." not in choice):
                 raise UsageError(
                     f"{key}={choice!r} is not a plain id (letters, digits and _ . : - /, no '..'): "
-                    f"it names the run folder, so it may not leave outputs/. Example: {key}="
-                    f"{'Hopper-v4' if key == 'env.name' else 'ear_ddpg'}."
+                    "it names the run folder, so it may not leave outputs/ (e.g. env.name=Hopper-v4)."
                 )
             group = conf_dir / "env"
             if key == "env" and group.is_dir() and not (group / f"{choice}.yaml").exists():
