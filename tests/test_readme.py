@@ -135,3 +135,17 @@ def test_readmes_reference_parity_rows_are_the_generated_ones():
     rows = [line for line in generated if line.startswith("| TD3 |") or line.startswith("| DDPG |")]
     readme = (ROOT / "README.md").read_text().splitlines()
     assert rows and all(row in readme for row in rows)
+
+
+def test_readmes_reference_parity_prose_is_the_generated_curves():
+    """The sentences under the table: when SB3's run first ran full episodes, how long the project's ran."""
+    runs = json.loads((ROOT / "benchmarks" / "reference_parity" / "results.json").read_text())["runs"]
+    curve = {(r["impl"], r["algo"], r["seed"]): r["curve"] for r in runs}
+    sb3, ours = curve[("sb3", "td3", 0)], curve[("project", "td3", 0)]
+    first_full = next(c["frames"] for c in sb3 if c["episode_length"] == 1000)
+    falls = sum(c["episode_length"] < 150 for c in ours if c["frames"] <= 220_000)
+    text = " ".join((ROOT / "README.md").read_text().split())
+    assert f"hopped full-length episodes from {first_full // 1000}k" in text
+    assert falls > len([c for c in ours if c["frames"] <= 220_000]) / 2  # "fell within 150 steps for most"
+    assert f"episodes of about {round(ours[-1]['episode_length'], -2):.0f} steps" in text
+    assert f"at 100k, {ours[9]['return']:.0f}," in text and ours[9]["frames"] == 100_000
