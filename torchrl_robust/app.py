@@ -37,7 +37,7 @@ __all__ = [
 ]
 
 
-# config keys whose values become parts of the run folder's path (conf/config.yaml's hydra.run.dir)
+#: config keys whose values become parts of the run folder's path (conf/config.yaml's hydra.run.dir)
 PATH_KEYS = ("env.name", "algo.name")
 _ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.:/-]*")  # gymnasium ids may hold a namespace: "ns/Name-v0"
 # what Hydra itself writes into a job folder before the task function runs

@@ -47,6 +47,7 @@ __all__ = [
     "EnvConfig",
     "ExplorationConfig",
     "GridConfig",
+    "LoggerBackend",
     "LoggerConfig",
     "NetworkConfig",
     "Noise",
@@ -142,6 +143,10 @@ class AlgoConfig:
 
     The ``algo`` config group selects one subclass; its fields are that algorithm's
     knobs only. :mod:`torchrl_robust.algorithms` maps ``name`` to the algorithm object.
+
+    Attributes:
+        name: the registered algorithm, set by ``algo=<name>`` (choose with ``algo=``, not
+            ``algo.name=``: the name must match the selected schema).
     """
 
     name: str = MISSING
@@ -238,7 +243,7 @@ class EARTD3Config(EARDDPGConfig, TD3Config):
     name: str = "ear_td3"
 
 
-# name -> schema; the ``algo`` config group's ``<name>_schema`` nodes
+#: name -> schema; the ``algo`` config group's ``<name>_schema`` nodes
 ALGO_CONFIGS: dict[str, type[AlgoConfig]] = {
     c.name: c for c in (DDPGConfig, ARDDPGConfig, EARDDPGConfig, TD3Config, ARTD3Config, EARTD3Config)
 }
@@ -296,19 +301,42 @@ class EnvConfig:
 
 @dataclass
 class NetworkConfig:
-    """Actor, critic and adversary MLPs (EAR author: 400-300, ReLU actor, SiLU critic)."""
+    """Actor, critic and adversary MLPs (EAR author: 400-300, ReLU actor, SiLU critic).
+
+    Attributes:
+        actor_cells: hidden layer widths of the actor (and of AR's adversary actor, which
+            has the protagonist's architecture).
+        critic_cells: hidden layer widths of the critic (each of TD3's twin critics).
+        actor_activation: the actor's hidden activation (its output is a tanh into the box).
+        critic_activation: the critic's hidden activation.
+        critic_layer_norm: Linear → LayerNorm → activation in every hidden layer of the
+            critic (Tessler et al.'s code). ``run.py`` turns it on (``conf/config.yaml``): it
+            cut DDPG's overestimation of its values on Hopper-v4 from 24–183× to 8–9×
+            (``docs/results/learning/``); the schema keeps ``false`` so that runs saved
+            before that still load as they trained.
+    """
 
     actor_cells: list[int] = field(default_factory=lambda: [400, 300])
     critic_cells: list[int] = field(default_factory=lambda: [400, 300])
     actor_activation: Activation = Activation.relu
     critic_activation: Activation = Activation.silu
-    # Linear -> LayerNorm -> activation in every hidden layer of the critic (Tessler et al.'s code)
     critic_layer_norm: bool = False
 
 
 @dataclass
 class OptimConfig:
-    """Optimisers and the TD update (EAR author's values; Tessler: lr 1e-4/1e-3, batch 64, τ 0.01)."""
+    """Optimisers and the TD update (EAR author's values; Tessler: lr 1e-4/1e-3, batch 64, τ 0.01).
+
+    Attributes:
+        actor_lr: Adam learning rate of the protagonist actor.
+        critic_lr: Adam learning rate of the critic (both of TD3's).
+        adversary_lr: Adam learning rate of AR's adversary actor.
+        critic_weight_decay: Adam weight decay of the critic.
+        batch_size: transitions per gradient step.
+        gamma: the discount γ.
+        tau: soft target update rate τ (Polyak: ``target ← (1-τ)·target + τ·online``).
+        buffer_size: replay buffer capacity, in transitions.
+    """
 
     actor_lr: float = 1e-4
     critic_lr: float = 5e-4
@@ -579,6 +607,7 @@ def config_to_dict(cfg: Config | DictConfig) -> dict[str, Any]:
     return OmegaConf.to_container(node, resolve=True, enum_to_str=True)
 
 
+#: The action perturbations of an evaluation grid (``grid.perturbations``: ``kind`` or ``kind:level``).
 PERTURBATION_KINDS = ("none", "random_action", "nr_random", "vertex", "judge_vertex")
 
 

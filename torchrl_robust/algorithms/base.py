@@ -31,7 +31,7 @@ __all__ = [
     "register_algorithm",
 ]
 
-# the run-info keys every result.json / grid.json carries (None where an algorithm has no such knob)
+#: the run-info keys every result.json / grid.json carries (None where an algorithm has no such knob)
 RUN_INFO_KEYS = ("update_ratio", "schedule", "search")
 
 
@@ -52,10 +52,13 @@ class Algorithm:
         0.1
     """
 
+    #: the registered name, ``algo.name`` (``"ear_ddpg"``)
     name: ClassVar[str]
+    #: the name in tables and plots (``"EAR-DDPG"``); :attr:`label` adds the configuration
     display_name: ClassVar[str]
+    #: the algorithm's schema in :mod:`torchrl_robust.config`, the ``algo`` group's node
     config_class: ClassVar[type[AlgoConfig]]
-    # whether make_adversary returns a network with its own optimiser and loss
+    #: whether make_adversary returns a network with its own optimiser and loss
     learned_adversary: ClassVar[bool] = False
 
     def __init__(self, cfg: AlgoConfig | None = None) -> None:
@@ -130,6 +133,7 @@ class RobustAlgorithm(Algorithm):
         return AlphaSchedule(alpha, step_size=self.cfg.curriculum_step, every=self.cfg.curriculum_every)
 
 
+#: The registry: ``name`` -> algorithm class, filled by :func:`register_algorithm`.
 ALGORITHMS: dict[str, type[Algorithm]] = {}
 
 

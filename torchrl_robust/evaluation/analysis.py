@@ -60,6 +60,8 @@ from torchrl_robust.evaluation.sweep import RUN_CHECKS
 
 __all__ = [
     "GAITS",
+    "GAIT_MIN_LENGTH",
+    "GAIT_MIN_RETURN_PER_STEP",
     "MIN_PAIRED_CONDITIONS",
     "SCORES",
     "StudyAnalysis",
@@ -75,10 +77,10 @@ __all__ = [
     "run_scores",
 ]
 
-# fewer shared conditions than this: compare_paired gives the difference and interval, no verdict
+#: fewer shared conditions than this: compare_paired gives the difference and interval, no verdict
 MIN_PAIRED_CONDITIONS = 10
 
-# per-run robustness scores
+#: per-run robustness scores
 SCORES = {
     "nominal": "return at mass × 1, friction × 1 (the action-perturbation sweep's `none`)",
     "grid_mean": "mean return over all mass × friction cells",
@@ -88,10 +90,12 @@ SCORES = {
     "judge_attacked": "return under the judge critic's vertex attack at the training α, nominal dynamics",
 }
 
-# Hopper-style gaits at nominal dynamics: a policy that stands collects about the alive bonus (1 per
-# step) for the whole episode, one that hops forward earns well over 2 per step, one that falls ends early
+#: Hopper-style gaits at nominal dynamics: a policy that stands collects about the alive bonus (1 per
+#: step) for the whole episode, one that hops forward earns well over 2 per step, one that falls ends early
 GAITS = ("hops", "stands", "falls")
+#: a mean episode shorter than this (steps) falls (:func:`gait_of`)
 GAIT_MIN_LENGTH = 500
+#: a long episode earning more than this per step hops; no more, it stands (:func:`gait_of`)
 GAIT_MIN_RETURN_PER_STEP = 2.0
 
 RunKey = tuple[str, int]  # (label, training seed)

@@ -39,10 +39,11 @@ from torchrl_robust.trainers.lock import RunLock, RunLockedError
 
 __all__ = ["GRID_COLUMNS", "PROGRESS_FILE", "EvaluationJobError", "find_runs", "run_grid_job"]
 
-# the runs a job has finished so far, rewritten after each: an interrupted job (a lost machine, the end of a
-# session) resumes from it; never read as the job's result, which is grid.json alone
+#: the runs a job has finished so far, rewritten after each: an interrupted job (a lost machine, the end of a
+#: session) resumes from it; never read as the job's result, which is grid.json alone
 PROGRESS_FILE = "grid.partial.json"
 
+#: The columns of a job's ``grid.csv``, one row per run × cell.
 GRID_COLUMNS = ["status", "algo", "alpha", "seed", "env", "complete", "frames", "mass", "friction", "kind",
                 "level", "return_mean", "return_std", "ci_low", "ci_high", "episodes", *RUN_CHECKS, "run_dir",
                 "error"]  # fmt: skip

@@ -45,9 +45,11 @@ from torchrl_robust.trainers.checkpoint import CheckpointError, CheckpointManage
 
 __all__ = ["EVAL_FILES", "SLIM_STATE_KEYS", "TRAIN_FILES", "main", "record_sweep"]
 
+#: A training run's small files a record keeps (no checkpoint: that is slimmed apart).
 TRAIN_FILES = (".hydra/overrides.yaml", "config.yaml", RESULT_FILE, "metrics.csv")
+#: An evaluation job's files a record keeps.
 EVAL_FILES = (".hydra/overrides.yaml", GRID_FILE, "grid.csv")
-# what load_run and the adversary's evaluation read from a checkpoint
+#: what load_run and the adversary's evaluation read from a checkpoint
 SLIM_STATE_KEYS = ("run_state", "actor", "critic", "adversary", "obs_norm", "config")
 
 

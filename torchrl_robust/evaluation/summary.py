@@ -41,6 +41,7 @@ __all__ = [
     "write_summary_csv",
 ]
 
+#: The columns of a sweep's ``summary.csv``, one row per run × cell.
 SUMMARY_COLUMNS = [
     "status",
     "job",
@@ -75,7 +76,7 @@ def algo_label(algo: str, update_ratio: int | None = None, schedule: str | None 
     return label_of({"algo": algo, "update_ratio": update_ratio, "schedule": schedule})
 
 
-# display order of the algorithms in tables and plots; other labels follow, sorted
+#: display order of the algorithms in tables and plots; other labels follow, sorted
 LABEL_ORDER = ("DDPG", "AR-DDPG (10:1)", "AR-DDPG (1:1)", "AR-DDPG", "EAR-DDPG")
 
 

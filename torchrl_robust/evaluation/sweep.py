@@ -57,17 +57,20 @@ __all__ = [
     "training_records",
 ]
 
+#: An evaluation job's result, in its folder.
 GRID_FILE = "grid.json"
+#: A training run's result, in its folder.
 RESULT_FILE = "result.json"
+#: A job's status (``ok`` or ``failed`` with its error), in its folder.
 JOB_STATUS_FILE = "job_status.json"
 
-# a run's status in an evaluation job: ``ok`` (counted), ``unfinished`` (an interrupted run's last
-# checkpoint, left out unless ``grid.allow_incomplete``), ``duplicate`` (another copy of the same
-# run config is kept), ``failed`` (not evaluated: ``error`` says why)
+#: a run's status in an evaluation job: ``ok`` (counted), ``unfinished`` (an interrupted run's last
+#: checkpoint, left out unless ``grid.allow_incomplete``), ``duplicate`` (another copy of the same
+#: run config is kept), ``failed`` (not evaluated: ``error`` says why)
 RUN_STATUSES = ("ok", "unfinished", "duplicate", "failed")
 
-# the per-run checks an evaluation writes into a run's info (the critic's calibration on the nominal
-# episodes, the vertex attack's realised drop at the run's α): every table carries them beside the returns
+#: the per-run checks an evaluation writes into a run's info (the critic's calibration on the nominal
+#: episodes, the vertex attack's realised drop at the run's α): every table carries them beside the returns
 RUN_CHECKS = ("q_bias", "q_bias_ratio", "q_mean", "mc_return", "attack_drop", "attack_search",
               "judge_q_bias_ratio", "judge_attack_drop", "judge")  # fmt: skip
 

@@ -137,6 +137,7 @@ class AlphaReader:
     component to that owner. ``_alpha`` is the read-only float the computations use.
     """
 
+    #: the schedule this component reads α from (shared with the run's other components)
     alpha_schedule: AlphaSchedule
 
     @property

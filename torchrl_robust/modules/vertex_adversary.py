@@ -19,6 +19,7 @@ from torchrl_robust.modules.mixing import mix_actions
 
 __all__ = ["SEARCH_STRATEGIES", "VertexAdversaryModule"]
 
+#: The vertex searches :class:`VertexAdversaryModule` runs (``search=``).
 SEARCH_STRATEGIES = ("exhaustive", "sign", "auto")
 SearchStrategy = Literal["exhaustive", "sign", "auto"]
 OUT_OF_BOX = ("clip", "error")

@@ -127,18 +127,19 @@ class RobustDDPGLoss(AlphaReader, DDPGLoss):
             :class:`~torchrl_robust.VertexAdversaryModule` built on ``value_network``
             (EAR-DDPG), or an adversary actor writing ``tensor_keys.adversary_action``
             (AR-DDPG; this loss keeps its parameters detached and only uses its target
-            copy for the TD target: train it with :class:`ARDDPGAdversaryLoss`).
+            copy for the TD target: train it with :class:`~torchrl_robust.ARDDPGAdversaryLoss`).
         alpha: the mixing coefficient in ``[0, 1]``, or the run's shared
             :class:`~torchrl_robust.AlphaSchedule` (the one the env's
             ``ActionMixTransform`` reads). ``None`` (default): the vertex adversary's
             schedule, or 0.1 with an adversary network, or 0 without an adversary.
             A vertex adversary always shares the loss's schedule.
         delay_adversary: keep a target copy of the adversary network (default ``True``).
-        loss_function, delay_actor, delay_value, gamma, separate_losses, reduction,
-            use_prioritized_weights: every argument of
-            :class:`~torchrl.objectives.DDPGLoss`, forwarded to it unchanged (so
-            ``gamma=`` raises TorchRL's deprecation ``TypeError`` and
-            ``use_prioritized_weights=False`` ignores ``priority_weight``).
+
+    The other keyword arguments (``loss_function``, ``delay_actor``, ``delay_value``, ``gamma``,
+    ``separate_losses``, ``reduction``, ``use_prioritized_weights``) are those of
+    :class:`~torchrl.objectives.DDPGLoss`, forwarded to it unchanged (so ``gamma=`` raises
+    TorchRL's deprecation ``TypeError`` and ``use_prioritized_weights=False`` ignores
+    ``priority_weight``).
 
     The output holds :class:`~torchrl.objectives.DDPGLoss`'s keys, shapes and
     gradients: ``loss_actor``, ``loss_value`` and ``pred_value`` carry gradients,
@@ -307,7 +308,7 @@ class RobustDDPGLoss(AlphaReader, DDPGLoss):
         self._in_keys = sorted(set(self._in_keys) | extra, key=str)
 
     def convert_to_functional(self, module: TensorDictModuleBase, module_name: str, *args, **kwargs) -> None:
-        """As :meth:`LossModule.convert_to_functional`; a network registered later joins ``in_keys``."""
+        """As TorchRL's ``LossModule.convert_to_functional``; a network registered later joins ``in_keys``."""
         super().convert_to_functional(module, module_name, *args, **kwargs)
         if self._in_keys is not None:
             self._set_in_keys()

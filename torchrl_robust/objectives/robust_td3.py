@@ -134,14 +134,18 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
             ``None``: the vertex adversary's schedule, or 0.1 with an adversary network, or 0.
         delay_adversary: keep a target copy of the adversary network (default ``True``).
         tie_qvalue_network: re-point ``qvalue_network``'s parameters at Q1's (see above).
-        action_spec, bounds: the action box, as in ``TD3Loss``; with neither, it is read
-            from the actor's spec (:func:`action_spec_of`).
-        policy_noise, noise_clip: the smoothing noise's std and clip, in action units as in
-            ``TD3Loss``; a tensor gives one value per action dimension (registered as a
-            buffer, so it follows the loss's device).
-        num_qvalue_nets, loss_function, delay_actor, delay_qvalue, gamma, priority_key,
-            separate_losses, reduction, deactivate_vmap, use_prioritized_weights: as in
-            :class:`~torchrl.objectives.TD3Loss`.
+        action_spec: the action box, as in ``TD3Loss``; with neither it nor ``bounds``, it
+            is read from the actor's spec (:func:`action_spec_of`).
+        bounds: the action box as ``(low, high)``, as in ``TD3Loss``.
+        policy_noise: the smoothing noise's std, in action units as in ``TD3Loss``; a tensor
+            gives one value per action dimension (registered as a buffer, so it follows the
+            loss's device).
+        noise_clip: the smoothing noise's clip, in the same units (a tensor too).
+
+    The other keyword arguments (``num_qvalue_nets``, ``loss_function``, ``delay_actor``,
+    ``delay_qvalue``, ``gamma``, ``priority_key``, ``separate_losses``, ``reduction``,
+    ``deactivate_vmap``, ``use_prioritized_weights``) are those of
+    :class:`~torchrl.objectives.TD3Loss`.
 
     Examples:
         >>> import torch

@@ -72,6 +72,7 @@ __all__ = [
     "upgrade_checkpoints",
 ]
 
+#: The checkpoint format written (older ones are refused with the converter to run, ``--upgrade``).
 FORMAT_VERSION = 2
 MANIFEST = "manifest.json"
 STATE_FILE = "state.pt"

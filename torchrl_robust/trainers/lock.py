@@ -20,6 +20,7 @@ from typing import IO, Any
 
 __all__ = ["LOCK_FILE", "RunLock", "RunLockedError"]
 
+#: The lock file in a run folder while a process works in it.
 LOCK_FILE = "run.lock"
 
 

@@ -18,6 +18,7 @@ from torchrl_robust.config import Config
 
 __all__ = ["LearningClock", "announce_start", "format_duration", "log", "progress_bar", "start_learning_bar"]
 
+#: The package's logger (``torchrl_robust``): start, resume, ETA and warning lines.
 log = logging.getLogger("torchrl_robust")
 
 

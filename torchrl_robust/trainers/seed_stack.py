@@ -5,9 +5,10 @@ What is stacked, and why it equals ``S`` single runs:
 - **Envs**: one in-process ``SyncVectorEnv`` of ``S`` copies; copy ``i`` is seeded with seed
   ``i`` as a single run seeds its env.
 - **Networks**: seed ``i``'s actor, critic and adversary are built exactly as a single run with
-  that seed builds them (same RNG draws), then stacked (:func:`~torchrl_robust.modules.ensemble.
-  stack_modules`: batched matrix products, seed dimension first). TD3's second critic and every
-  target copy are taken from seed ``i``'s single-seed loss, so they start where a single run's do.
+  that seed builds them (same RNG draws), then stacked
+  (:func:`~torchrl_robust.modules.ensemble.stack_modules`: batched matrix products, seed dimension
+  first). TD3's second critic and every target copy are taken from seed ``i``'s single-seed loss, so
+  they start where a single run's do.
 - **Replay**: one storage with a seed dimension, ``batch_size`` rows drawn independently per
   seed (:mod:`~torchrl_robust.trainers.seed_buffer`).
 - **Update**: the same TorchRL losses on ``[S, B]`` batches with ``reduction="none"``; each
@@ -385,7 +386,7 @@ class SeedStackTrainer(Trainer):
         return out
 
     def run_evaluation(self) -> list[dict[str, float]]:
-        """Every seed's evaluation, as its single run's (:func:`~torchrl_robust.trainers.evaluate_run`)."""
+        """Every seed's evaluation, as its single run's (:func:`~.trainer.evaluate_run`)."""
         return [
             evaluate_run(seed_cfg, seed_state, self.eval_env, self.seed_agent(i))
             for i, (seed_cfg, seed_state) in enumerate(zip(self.seed_cfgs, self.seed_states, strict=True))

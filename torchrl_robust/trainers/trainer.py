@@ -55,7 +55,7 @@ from torchrl_robust.trainers.messages import (
 )
 from torchrl_robust.trainers.metrics import MetricsLogger, wandb_grouping
 
-__all__ = ["RunState", "Trainer", "train", "training_alpha"]
+__all__ = ["RunState", "Trainer", "evaluate_run", "train", "training_alpha"]
 
 
 @dataclass
