@@ -11,7 +11,14 @@ from torchrl.data import Bounded
 from torchrl_robust import VertexAdversaryModule
 from torchrl_robust.algorithms import ALGORITHMS, RUN_INFO_KEYS, label_of, make_algorithm
 from torchrl_robust.config import ALGO_CONFIGS, compose_config
-from torchrl_robust.objectives import ARDDPGAdversaryLoss, ARTD3AdversaryLoss, RobustDDPGLoss, RobustTD3Loss
+from torchrl_robust.objectives import (
+    ARDDPGAdversaryLoss,
+    ARSACAdversaryLoss,
+    ARTD3AdversaryLoss,
+    RobustDDPGLoss,
+    RobustSACLoss,
+    RobustTD3Loss,
+)
 from torchrl_robust.trainers.factories import make_exploration_policy
 from torchrl_robust.trainers.trainer import Trainer
 
@@ -38,6 +45,9 @@ def test_every_schema_has_an_algorithm_and_a_config_file():
         (["algo=td3"], type(None), type(None), "TD3", 0.0, RobustTD3Loss),
         (["algo=ar_td3"], torch.nn.Module, ARTD3AdversaryLoss, "AR-TD3 (1:1)", 0.2, RobustTD3Loss),
         (["algo=ear_td3"], VertexAdversaryModule, type(None), "EAR-TD3", 0.2, RobustTD3Loss),
+        (["algo=sac"], type(None), type(None), "SAC", 0.0, RobustSACLoss),
+        (["algo=ar_sac"], torch.nn.Module, ARSACAdversaryLoss, "AR-SAC (1:1)", 0.2, RobustSACLoss),
+        (["algo=ear_sac"], VertexAdversaryModule, type(None), "EAR-SAC", 0.2, RobustSACLoss),
     ],
 )  # fmt: skip
 def test_trainer_builds_what_the_algorithm_says(

@@ -138,8 +138,8 @@ def test_saved_flat_configs_of_earlier_runs_still_load():
     assert to_config(legacy).algo.update_ratio == 10
     with pytest.raises(Exception, match="alpah"):
         to_config({"algo": {"name": "ear_ddpg", "alpah": 0.3}})  # a typo is still an error
-    with pytest.raises(ValueError, match=r"algo.name='sac' is not one of"):
-        to_config({"algo": {"name": "sac"}})
+    with pytest.raises(ValueError, match=r"algo.name='ppo' is not one of"):
+        to_config({"algo": {"name": "ppo"}})
 
 
 @pytest.mark.parametrize(

@@ -36,6 +36,7 @@ __all__ = [
     "ALGO_CONFIGS",
     "PERTURBATION_KINDS",
     "ARDDPGConfig",
+    "ARSACConfig",
     "ARTD3Config",
     "Activation",
     "AlgoConfig",
@@ -43,6 +44,7 @@ __all__ = [
     "DDPGConfig",
     "Device",
     "EARDDPGConfig",
+    "EARSACConfig",
     "EARTD3Config",
     "EnvConfig",
     "ExplorationConfig",
@@ -54,6 +56,7 @@ __all__ = [
     "NoiseTarget",
     "OptimConfig",
     "RobustAlgoConfig",
+    "SACConfig",
     "Schedule",
     "Search",
     "TD3Config",
@@ -243,9 +246,55 @@ class EARTD3Config(EARDDPGConfig, TD3Config):
     name: str = "ear_td3"
 
 
+@dataclass
+class SACConfig(AlgoConfig):
+    """SAC (Haarnoja et al., 2018; the v2 loss): twin critics, a ``TanhNormal`` policy, a learned temperature.
+
+    Trains at α = 0 like DDPG. SAC explores by sampling its own policy: the ``exploration``
+    group's additive noise is not used (the collector samples ``π(·|s)``; evaluation runs the
+    deterministic action, the squashed mean). The temperature ``τ`` weighs the entropy term
+    (TorchRL's ``SACLoss`` calls it ``alpha``; here ``alpha`` is the NR-MDP mixing coefficient).
+
+    Attributes:
+        temperature_init: the initial temperature (TorchRL's ``alpha_init``).
+        temperature_lr: Adam's learning rate for ``log τ`` (TorchRL's sota SAC: 3e-4).
+        learn_temperature: tune ``τ`` towards ``target_entropy`` (SAC v2); ``false`` keeps
+            ``temperature_init``.
+        target_entropy: the entropy target; ``null`` is ``-dim(A)`` (TorchRL's ``"auto"``).
+        scale_lb: the policy's smallest pre-tanh standard deviation (TorchRL's sota SAC: 0.1).
+    """
+
+    name: str = "sac"
+    temperature_init: float = 1.0
+    temperature_lr: float = 3e-4
+    learn_temperature: bool = True
+    target_entropy: float | None = None
+    scale_lb: float = 0.1
+
+
+@dataclass
+class ARSACConfig(ARDDPGConfig, SACConfig):
+    """AR-SAC: AR-DDPG's learned adversary (ratio, schedule, α curriculum) against SAC's protagonist."""
+
+    name: str = "ar_sac"
+
+
+@dataclass
+class EARSACConfig(EARDDPGConfig, SACConfig):
+    """EAR-SAC: EAR-DDPG's vertex adversary (search, max_vertices, α curriculum) against SAC's protagonist."""
+
+    name: str = "ear_sac"
+
+
 #: name -> schema; the ``algo`` config group's ``<name>_schema`` nodes
 ALGO_CONFIGS: dict[str, type[AlgoConfig]] = {
-    c.name: c for c in (DDPGConfig, ARDDPGConfig, EARDDPGConfig, TD3Config, ARTD3Config, EARTD3Config)
+    c.name: c
+    for family in (
+        (DDPGConfig, ARDDPGConfig, EARDDPGConfig),
+        (TD3Config, ARTD3Config, EARTD3Config),
+        (SACConfig, ARSACConfig, EARSACConfig),
+    )
+    for c in family
 }
 # fields every algorithm's config carried before the per-algorithm schemas (checkpoints
 # and records written before then): dropped where the algorithm has no such field
@@ -899,6 +948,10 @@ def validate_config(cfg: Config) -> None:
         for key in ("policy_noise", "noise_clip"):
             if getattr(algo, key) < 0:
                 raise ValueError(f"algo.{key}={getattr(algo, key)} must be >= 0 (in half-widths of the box).")
+    if isinstance(algo, SACConfig):
+        for key in ("temperature_init", "temperature_lr", "scale_lb"):
+            if not getattr(algo, key) > 0:
+                raise ValueError(f"algo.{key}={getattr(algo, key)} must be positive.")
     if isinstance(algo, EARDDPGConfig) and algo.max_vertices < 1:
         raise ValueError(f"algo.max_vertices={algo.max_vertices} must be >= 1.")
     if (

@@ -1,4 +1,4 @@
-"""Algorithms as objects: (AR/EAR-)DDPG and (AR/EAR-)TD3, selected by the ``algo`` config group."""
+"""Algorithms as objects: (AR/EAR-)DDPG, -TD3 and -SAC, selected by the ``algo`` config group."""
 
 from torchrl_robust.algorithms.ar_ddpg import ARDDPG
 from torchrl_robust.algorithms.base import (
@@ -12,17 +12,21 @@ from torchrl_robust.algorithms.base import (
 )
 from torchrl_robust.algorithms.ddpg import DDPG
 from torchrl_robust.algorithms.ear_ddpg import EARDDPG
+from torchrl_robust.algorithms.sac import ARSAC, EARSAC, SAC
 from torchrl_robust.algorithms.schedule import UpdateSchedule
 from torchrl_robust.algorithms.td3 import ARTD3, EARTD3, TD3, DelayedUpdateSchedule
 
 __all__ = [
     "ALGORITHMS",
     "ARDDPG",
+    "ARSAC",
     "ARTD3",
     "DDPG",
     "EARDDPG",
+    "EARSAC",
     "EARTD3",
     "RUN_INFO_KEYS",
+    "SAC",
     "TD3",
     "Algorithm",
     "DelayedUpdateSchedule",

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
+import torch
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 from torchrl.data import Bounded
@@ -18,6 +19,7 @@ from torchrl.objectives import LossModule
 
 from torchrl_robust.algorithms.schedule import UpdateSchedule
 from torchrl_robust.config import AlgoConfig, NetworkConfig, RobustAlgoConfig
+from torchrl_robust.modules import networks
 from torchrl_robust.modules.alpha import AlphaSchedule
 from torchrl_robust.objectives import RobustDDPGLoss
 
@@ -60,6 +62,8 @@ class Algorithm:
     config_class: ClassVar[type[AlgoConfig]]
     #: whether make_adversary returns a network with its own optimiser and loss
     learned_adversary: ClassVar[bool] = False
+    #: whether collection adds the ``exploration`` group's noise (SAC samples its own policy instead)
+    additive_exploration: ClassVar[bool] = True
 
     def __init__(self, cfg: AlgoConfig | None = None) -> None:
         cfg = self.config_class() if cfg is None else cfg
@@ -89,11 +93,24 @@ class Algorithm:
         """The training α's owner, shared by the env transform, the losses and the adversary."""
         return AlphaSchedule(alpha)
 
+    def make_actor(self, spec: Bounded, network: NetworkConfig) -> TensorDictModuleBase:
+        """The protagonist: a deterministic policy into ``spec``'s box.
+
+        :func:`~torchrl_robust.modules.networks.make_actor`; the SAC family's is stochastic.
+        """
+        return networks.make_actor(spec, network)
+
     def make_adversary(
         self, *, critic: TensorDictModuleBase, spec: Bounded, network: NetworkConfig, alpha: AlphaSchedule
     ) -> TensorDictModuleBase | None:
         """The training adversary the collector policy appends to the actor (``None``: none)."""
         return None
+
+    def collection_adversary(
+        self, adversary: TensorDictModuleBase | None, loss: LossModule
+    ) -> TensorDictModuleBase | None:
+        """What the collector runs after the actor, once the losses exist (default: ``adversary``)."""
+        return adversary
 
     def make_losses(
         self,
@@ -116,6 +133,17 @@ class Algorithm:
     def critic_parameters(self, critic: TensorDictModuleBase, loss: LossModule | None) -> list[nn.Parameter]:
         """What the critic's optimiser steps: the critic module's parameters (the loss trains those)."""
         return list(critic.parameters())
+
+    def extra_optimisers(self, loss: LossModule) -> dict[str, tuple[list[nn.Parameter], float]]:
+        """Parameters stepped with the protagonist, by optimiser name, with their learning rates.
+
+        SAC's temperature: ``{"temperature": ([log_alpha], lr)}``; none for the others.
+        """
+        return {}
+
+    def extra_losses(self, loss: LossModule, actor_metadata: Mapping[str, Any]) -> dict[str, torch.Tensor]:
+        """The losses of :meth:`extra_optimisers`' parameters (same names), from the actor loss's metadata."""
+        return {}
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.cfg})"

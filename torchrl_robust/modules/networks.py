@@ -5,12 +5,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Protocol
 
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.data import Bounded
-from torchrl.modules import MLP, TanhModule, ValueOperator
+from torchrl.modules import MLP, ProbabilisticActor, TanhModule, TanhNormal, ValueOperator
 
-__all__ = ["NetworkSpec", "make_actor", "make_critic"]
+__all__ = ["NetworkSpec", "make_actor", "make_critic", "make_stochastic_actor"]
 
 _ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "silu": nn.SiLU, "elu": nn.ELU}
 
@@ -63,6 +63,67 @@ def make_actor(
             _mlp(spec.shape[-1], cfg.actor_cells, cfg.actor_activation), list(in_keys), [param_key]
         ),
         TanhModule([param_key], [out_key], spec=spec),
+    )
+
+
+def make_stochastic_actor(
+    spec: Bounded,
+    cfg: NetworkSpec,
+    *,
+    scale_lb: float = 0.1,
+    in_keys: Sequence[str] = ("observation",),
+) -> ProbabilisticActor:
+    """SAC's policy: an MLP writing ``loc`` and ``scale``, then a ``TanhNormal`` into the spec's box.
+
+    The ``TanhNormal``'s ``low`` / ``high`` are the spec's bounds (an asymmetric box works), so a
+    sample, the deterministic action (``ExplorationType.DETERMINISTIC``: the squashed mean, what
+    the evaluation runs) and the log-probability all live in the env's box. The scale is a
+    softplus shifted to give 1 at 0, floored at ``scale_lb`` (TorchRL's sota SAC: 0.1).
+
+    Args:
+        spec: the ``Bounded`` action spec (e.g. ``env.full_action_spec_unbatched["action"]``).
+        cfg: the network config (``actor_cells``, ``actor_activation``).
+
+    Keyword Args:
+        scale_lb: the smallest standard deviation of the pre-tanh Gaussian (> 0).
+        in_keys: the observation keys the MLP reads.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from torchrl.data import Bounded
+        >>> from torchrl.envs.utils import ExplorationType, set_exploration_type
+        >>> from torchrl_robust.config import NetworkConfig
+        >>> spec = Bounded(-torch.ones(2), 2 * torch.ones(2))
+        >>> actor = make_stochastic_actor(spec, NetworkConfig(actor_cells=[8]))
+        >>> td = TensorDict({"observation": torch.randn(4, 3)}, [4])
+        >>> a = actor(td.clone())["action"]  # a sample (the default, random exploration)
+        >>> bool(((a >= -1) & (a <= 2)).all())
+        True
+        >>> with set_exploration_type(ExplorationType.DETERMINISTIC):
+        ...     torch.equal(actor(td.clone())["action"], actor(td.clone())["action"])
+        True
+        >>> actor.get_dist(td.clone()).log_prob(a).shape
+        torch.Size([4])
+    """
+    if not scale_lb > 0:
+        raise ValueError(f"scale_lb={scale_lb} must be positive (the policy's smallest standard deviation).")
+    low, high = spec.space.low, spec.space.high
+    net = TensorDictModule(
+        nn.Sequential(
+            _mlp(2 * spec.shape[-1], cfg.actor_cells, cfg.actor_activation),
+            NormalParamExtractor(scale_mapping="biased_softplus_1.0", scale_lb=scale_lb),
+        ),
+        in_keys=list(in_keys),
+        out_keys=["loc", "scale"],
+    )
+    return ProbabilisticActor(
+        net,
+        in_keys=["loc", "scale"],
+        out_keys=["action"],
+        spec=spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": low, "high": high, "tanh_loc": False},
     )
 
 

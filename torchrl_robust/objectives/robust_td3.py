@@ -85,6 +85,38 @@ class _MinOfCritics(TensorDictModuleBase):
         return tensordict
 
 
+def search_like(
+    vertex: VertexAdversaryModule,
+    twin_min: TensorDictModuleBase,
+    *,
+    num_critics: int,
+    alpha: AlphaSchedule,
+) -> VertexAdversaryModule:
+    """``vertex``'s search settings (strategy, keys, limits) on a min-of-critics module.
+
+    The twin-critic losses (TD3, SAC) search ``min_i Q_i`` with the user's settings: this is
+    the one place those settings are copied.
+    """
+    return VertexAdversaryModule(
+        twin_min,
+        Bounded(low=vertex.low.clone(), high=vertex.high.clone()),
+        alpha=alpha,
+        search=vertex.search,
+        action_key=vertex.action_key,
+        adversary_action_key=vertex.adversary_action_key,
+        value_key=vertex.value_key,
+        max_vertices=vertex.max_vertices,
+        auto_max_vertices=vertex.auto_max_vertices,
+        # one (state, vertex) pair runs every critic: the same memory budget in all
+        max_memory_mb=vertex.max_memory_mb / num_critics,
+        # the shortcuts factor one MLP's first layer; a min of critics is not one MLP
+        factored=False,
+        low_rank=False,
+        screen=vertex.screen,
+        screen_top_k=vertex.screen_top_k,
+    )
+
+
 class RobustTD3Loss(AlphaReader, TD3Loss):
     """TD3's twin-critic actor and critic losses in the NR-MDP, against a vertex or a learned adversary.
 
@@ -276,24 +308,7 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
             randomness=self.vmap_randomness,
             pseudo_vmap=self.deactivate_vmap,
         )
-        return VertexAdversaryModule(
-            twin_min,
-            Bounded(low=vertex.low.clone(), high=vertex.high.clone()),
-            alpha=self.alpha_schedule,
-            search=vertex.search,
-            action_key=vertex.action_key,
-            adversary_action_key=vertex.adversary_action_key,
-            value_key=vertex.value_key,
-            max_vertices=vertex.max_vertices,
-            auto_max_vertices=vertex.auto_max_vertices,
-            # one (state, vertex) pair runs every critic: the same memory budget in all
-            max_memory_mb=vertex.max_memory_mb / self.num_qvalue_nets,
-            # the shortcuts factor one MLP's first layer; a min of critics is not one MLP
-            factored=False,
-            low_rank=False,
-            screen=vertex.screen,
-            screen_top_k=vertex.screen_top_k,
-        )
+        return search_like(vertex, twin_min, num_critics=self.num_qvalue_nets, alpha=self.alpha_schedule)
 
     def _tie_qvalue_network(self) -> None:
         """Makes ``qvalue_network``'s own parameters and buffers views of Q1's storage."""

@@ -192,7 +192,7 @@ def make_agent(
     algorithm = algorithm or make_algorithm(cfg.algo)
     alpha = alpha if alpha is not None else algorithm.alpha_schedule(cfg.alpha)
     spec = env.full_action_spec_unbatched["action"].to(device)
-    actor = make_actor(spec, cfg.network).to(device)
+    actor = algorithm.make_actor(spec, cfg.network).to(device)
     critic = make_critic(cfg.network).to(device)
     td = env.reset().to(device)
     with torch.no_grad():  # materialise lazy layers with one real observation
@@ -215,15 +215,19 @@ def make_losses(
     return algorithm.make_losses(agent.actor, agent.critic, agent.adversary, alpha, gamma=cfg.optim.gamma)
 
 
-def make_exploration_policy(cfg: Config, agent: Agent) -> TensorDictSequential:
+def make_exploration_policy(
+    cfg: Config, agent: Agent, algorithm: Algorithm | None = None
+) -> TensorDictSequential:
     """The collector policy: actor, optional protagonist noise, then the training adversary.
 
     Noise on the mixed action is applied by the env's ``ActionMixTransform``
-    (``noise_std``), not here.
+    (``noise_std``), not here. An algorithm that explores by sampling its own policy
+    (``algorithm.additive_exploration`` false: SAC) gets no noise module.
     """
+    algorithm = algorithm or make_algorithm(cfg.algo)
     modules: list = [agent.actor]
     exp = cfg.exploration
-    if exp.target == NoiseTarget.protagonist and exp.sigma > 0:
+    if algorithm.additive_exploration and exp.target == NoiseTarget.protagonist and exp.sigma > 0:
         if exp.noise == Noise.gaussian:
             modules.append(
                 AdditiveGaussianModule(agent.spec, sigma_init=exp.sigma, sigma_end=exp.sigma, safe=True)
@@ -270,7 +274,8 @@ def make_optimisers(
     this 2-core CPU (``benchmarks/README.md``, throughput levers).
 
     The critic's parameters are ``algorithm.critic_parameters(agent.critic, loss)``: the
-    module's own for DDPG-style losses, the loss's twin critics for TD3 (pass ``loss``).
+    module's own for DDPG-style losses, the loss's twin critics for TD3 and SAC (pass ``loss``);
+    ``algorithm.extra_optimisers(loss)`` adds SAC's temperature.
     """
     algorithm = algorithm or make_algorithm(cfg.algo)
     critic_params = algorithm.critic_parameters(agent.critic, loss)
@@ -281,6 +286,9 @@ def make_optimisers(
     }
     if algorithm.learned_adversary:
         opts["adversary"] = adam(agent.adversary.parameters(), lr=cfg.optim.adversary_lr)
+    if loss is not None:  # stepped with the protagonist (SAC's temperature)
+        for name, (params, lr) in algorithm.extra_optimisers(loss).items():
+            opts[name] = adam(params, lr=lr)
     return opts
 
 

@@ -145,6 +145,11 @@ def _common_frames(valid: list[dict[int, Path]]) -> list[int]:
     return sorted(set(valid[0]).intersection(*valid[1:]), reverse=True)
 
 
+def _per_seed_moment(name: str, value: Any) -> bool:
+    """Whether an optimiser state entry is per parameter entry (Adam's moments), not shared (its step)."""
+    return torch.is_tensor(value) and name != "step"
+
+
 def _single_key(key: str) -> str:
     # a StackedMLP's layers sit under "layers.<i>", the member MLP's under "<i>"
     return key.replace(".layers.", ".")
@@ -173,6 +178,9 @@ class _SeedSlicer:
             owner = loss._modules.get(key.split(".", 1)[0])
             batch = owner.batch_dims if isinstance(owner, TensorDictParams) else 0
             dims[key] = batch if ".layers." in key else None
+        # entries of the loss's own with a leading seed dimension (SAC's per-seed temperature)
+        for key in getattr(loss, "seed_state_keys", ()):
+            dims[key] = 0
         return dims
 
     @staticmethod
@@ -213,8 +221,7 @@ class _SeedSlicer:
         for i, per_param in state["state"].items():
             d = dims.get(id(params[i]), 0)
             out[i] = {
-                k: v.select(d, index).clone() if torch.is_tensor(v) and v.ndim else v
-                for k, v in per_param.items()
+                k: v.select(d, index).clone() if _per_seed_moment(k, v) else v for k, v in per_param.items()
             }
         return {"state": out, "param_groups": state["param_groups"]}
 
@@ -224,9 +231,9 @@ class _SeedSlicer:
         out = {}
         for i in singles[0]["state"]:
             d = dims.get(id(params[i]), 0)
-            # moments are stacked; 0-d entries (Adam's step count) are the same for every seed
+            # moments are stacked (a scalar parameter's are 0-d); the step count is every seed's
             out[i] = {
-                k: torch.stack([s["state"][i][k] for s in singles], d) if torch.is_tensor(v) and v.ndim else v
+                k: torch.stack([s["state"][i][k] for s in singles], d) if _per_seed_moment(k, v) else v
                 for k, v in singles[0]["state"][i].items()
             }
         return {"state": out, "param_groups": singles[0]["param_groups"]}
@@ -264,6 +271,7 @@ class SeedStackTrainer(Trainer):
         self._seed_envs(self.seeds)
         self.agent = self._stack_agent([a for a, _, _ in singles])
         self.loss, self.adversary_loss = make_losses(cfg, self.agent, self.alpha, self.algorithm)
+        self.agent.adversary = self.algorithm.collection_adversary(self.agent.adversary, self.loss)
         self.slicer = _SeedSlicer()
         for loss, index in ((self.loss, 1), (self.adversary_loss, 2)):
             if loss is None:
@@ -275,6 +283,7 @@ class SeedStackTrainer(Trainer):
             )
         self.target_updater = ForeachSoftUpdate(self.loss, tau=cfg.optim.tau)
         self.optimisers = make_optimisers(cfg, self.agent, self.algorithm, loss=self.loss)
+        self.extra_optimisers = list(self.algorithm.extra_optimisers(self.loss))
         self.buffer = make_seed_replay_buffer(S, cfg.optim.buffer_size, cfg.optim.batch_size)
         self.schedule = self.algorithm.update_schedule()
         self.checkpoints = [CheckpointManager(d / "checkpoints") for d in self.seed_dirs]
@@ -336,9 +345,14 @@ class SeedStackTrainer(Trainer):
             total = per_seed.sum()
             out = {"loss_value": per_seed.detach(), "q_pred": _per_seed(meta["pred_value"].detach(), S)}
             if update_actor:
-                loss_actor = _per_seed(self.loss.loss_actor(sample)[0], S)
+                loss_actor, actor_meta = self.loss.loss_actor(sample)
+                loss_actor = _per_seed(loss_actor, S)
                 total = total + loss_actor.sum()
                 out["loss_actor"] = loss_actor.detach()
+                for name, extra in self.algorithm.extra_losses(self.loss, actor_meta).items():
+                    extra = _per_seed(extra, S)
+                    total = total + extra.sum()
+                    out[f"loss_{name}"] = extra.detach()
             if update_adversary:
                 loss_adversary = _per_seed(self.adversary_loss.adversary_loss(sample)[0], S)
                 total = total + loss_adversary.sum()
@@ -395,7 +409,7 @@ class SeedStackTrainer(Trainer):
     def make_collector(self):
         """The exploration policy's collector over the ``S`` envs (frame counts are per seed x ``S``)."""
         cfg, S = self.cfg, self.num_seeds
-        policy = make_exploration_policy(cfg, self.agent)
+        policy = make_exploration_policy(cfg, self.agent, self.algorithm)
         remaining = cfg.train.total_frames - self.state.frames
         scaled = to_config(config_to_dict(cfg))
         scaled.train.total_frames = S * cfg.train.total_frames

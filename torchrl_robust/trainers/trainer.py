@@ -310,8 +310,12 @@ class Trainer:
         self.eval_env.set_seed(cfg.seed + 1_000_003)
         self.agent = make_agent(cfg, self.env, self.device, algorithm=self.algorithm, alpha=self.alpha)
         self.loss, self.adversary_loss = make_losses(cfg, self.agent, self.alpha, self.algorithm)
+        # what the collector runs after the actor (EAR-SAC: the search on the loss's live twins)
+        self.agent.adversary = self.algorithm.collection_adversary(self.agent.adversary, self.loss)
         self.target_updater = ForeachSoftUpdate(self.loss, tau=cfg.optim.tau)
         self.optimisers = make_optimisers(cfg, self.agent, self.algorithm, loss=self.loss)
+        # stepped with the actor (SAC's temperature)
+        self.extra_optimisers = list(self.algorithm.extra_optimisers(self.loss))
         self.buffer = make_replay_buffer(cfg)
         self.schedule = self.algorithm.update_schedule()
         self.checkpoints = CheckpointManager(run_dir / "checkpoints")
@@ -334,6 +338,8 @@ class Trainer:
 
     def _mixed_noise(self) -> float:
         exp = self.cfg.exploration
+        if not self.algorithm.additive_exploration:  # SAC: the policy's own sampling
+            return 0.0
         return exp.sigma if exp.target == NoiseTarget.mixed else 0.0
 
     # ------------------------------------------------------------------ state
@@ -389,9 +395,12 @@ class Trainer:
             total = loss_value
             out = {"loss_value": loss_value.detach(), "q_pred": meta["pred_value"].detach().mean()}
             if update_actor:
-                loss_actor, _ = self.loss.loss_actor(sample)
+                loss_actor, actor_meta = self.loss.loss_actor(sample)
                 total = total + loss_actor
                 out["loss_actor"] = loss_actor.detach()
+                for name, extra in self.algorithm.extra_losses(self.loss, actor_meta).items():
+                    total = total + extra
+                    out[f"loss_{name}"] = extra.detach()
             if update_adversary:
                 loss_adversary, _ = self.adversary_loss.adversary_loss(sample)
                 total = total + loss_adversary
@@ -422,6 +431,8 @@ class Trainer:
         self.state.critic_updates += 1
         if update_actor:
             self.optimisers["actor"].step()
+            for name in self.extra_optimisers:
+                self.optimisers[name].step()
             self.state.actor_updates += 1
         if update_adversary:
             self.optimisers["adversary"].step()
@@ -529,7 +540,7 @@ class Trainer:
 
     def make_collector(self):
         """The exploration policy's collector for the frames still to collect."""
-        policy = make_exploration_policy(self.cfg, self.agent)
+        policy = make_exploration_policy(self.cfg, self.agent, self.algorithm)
         return make_collector(self.cfg, self.env, policy, frames_done=self.state.frames, device=self.device)
 
     def run(self, logger: MetricsLogger, stop: _StopFlag) -> str:
