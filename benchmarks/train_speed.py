@@ -60,6 +60,9 @@ CASES = {
     "td3": ["algo=td3"],
     "ar_td3_1": ["algo=ar_td3", "algo.update_ratio=1", "algo.schedule=extra"],
     "ear_td3": ["algo=ear_td3", "algo.search=exhaustive"],
+    "sac": ["algo=sac"],
+    "ar_sac_1": ["algo=ar_sac", "algo.update_ratio=1", "algo.schedule=extra"],
+    "ear_sac": ["algo=ear_sac", "algo.search=exhaustive"],
 }
 # the cases of the Hopper-v4 study's training settings (docs/results/hopper-v4/train.sh: ddpg,
 # ar_ddpg_10, ar_ddpg_1, ear_ddpg, td3, ar_td3_1, ear_td3, in that order)
