@@ -550,8 +550,13 @@ def test_trainer_reads_the_trained_critics(tmp_path, algo):
     state = trainer.state_dict()
     for key, value in state["critic"].items():
         assert torch.equal(value, q1.get(tuple(key.split(".")))), key
-    # the collector's adversary is the loss's (EAR-SAC: the search on the live twins)
+    # the collector's adversary is the loss's (EAR-SAC: the search on the live twins), not a copy
     assert agent.adversary is loss.collection_adversary
+    collector = trainer.make_collector()
+    try:
+        assert collector.policy.module[-1] is (agent.adversary or agent.actor)
+    finally:
+        collector.shutdown()
     # a round trip keeps the tie and the temperature
     again = Trainer(cfg, tmp_path / "b")
     again.load_state_dict(state)
