@@ -29,9 +29,10 @@ extensions = [
 
 exclude_patterns = [
     "_build",
-    # the studies' own folders: linked from results.md, not pages of the site (their generated
-    # reports and job logs are read where they are)
-    "results/**",
+    # the studies (docs/results/) are pages of the site where they are: their READMEs, designs and
+    # generated reports; not the templates the reports are made from, nor the record's job folders
+    "results/**/*.template.md",
+    "results/*/record/*/**",
 ]
 source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb", ".rst": "restructuredtext"}
 root_doc = "index"
@@ -50,14 +51,16 @@ nitpick_ignore_regex = [
     # the package's private helpers in a public signature (``stop: _StopFlag``) are not documented
     (r"py:class", r"(torchrl_robust\.[\w.]*\.)?_\w+"),
     # names that typing writes without their module
-    (r"py:.*", r"(Path|Any|Callable|Iterable|Iterator|Mapping|Sequence|TensorDictBase|Tensor|DictConfig)"),
+    (
+        r"py:.*",
+        r"(Path|Any|Callable|Iterable|Iterator|Mapping|Sequence|TensorDictBase|Tensor|DictConfig|LossModule)",
+    ),
 ]
 
 # autodoc: Google docstrings (napoleon); signatures keep their type hints; members in source order
 autodoc_default_options = {"member-order": "bysource"}
 autodoc_typehints = "signature"
 autodoc_inherit_docstrings = False  # a method without its own docstring is an error, not torch's text
-autodoc_class_signature = "separated"
 napoleon_google_docstring = True
 napoleon_numpy_docstring = False
 napoleon_use_rtype = False
@@ -70,8 +73,12 @@ nb_execution_mode = "off"
 myst_enable_extensions = ["dollarmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3
 
+# math renders offline: MathJax from the site itself (trr_docs copies it there), not from a CDN
+mathjax_path = "mathjax/tex-chtml.js"
+
 html_theme = "furo"
 html_title = f"torchrl_robust {release}"
-html_static_path = []
+html_static_path = ["_static"]
+html_css_files = ["wide.css"]
 html_show_sourcelink = False
 html_theme_options = {"navigation_with_keys": True}

@@ -9,8 +9,11 @@
 - ``.. api-module:: torchrl_robust.envs`` documents a module's own names and links the names it
   re-exports to where they are documented; ``.. api-package::`` does so for a package and every
   public submodule of it.
+- ``.. layers::`` lists the package's layers from ``tests/test_layers.py``, the list the test enforces.
 - Every name in a module's ``__all__`` must be documented somewhere in the site, and every
   documented object must have a docstring: otherwise the build fails.
+- MathJax is served from the site itself (``_static/mathjax``), not a CDN: the math of the
+  notebooks and docstrings renders offline.
 - A reference through a re-export (``torchrl_robust.AlphaSchedule``) resolves to the documented
   object (``torchrl_robust.modules.alpha.AlphaSchedule``).
 """
@@ -20,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import importlib
+import importlib.util
 import inspect
 import pkgutil
 import re
@@ -237,16 +241,88 @@ def _parse(directive: SphinxDirective, lines: list[str]) -> list[nodes.Node]:
     return container.children
 
 
+# --------------------------------------------------------------------------- the studies' pages
+def title_generated_reports(app: Sphinx, docname: str, source: list[str]) -> None:
+    """A study's page without a title (a generated report starts at ``##``) gets one from its path.
+
+    The studies' files are not edited for the site: ``results/hopper-v4-v1/results`` becomes
+    "hopper-v4-v1: the generated report".
+    """
+    if not docname.startswith("results/") or re.search(r"^# ", source[0], re.M):
+        return
+    folder = docname.split("/")[1]
+    name = "the generated report" if docname.endswith("/results") else docname.rpartition("/")[2]
+    source[0] = f"# {folder}: {name}\n\n" + source[0]
+
+
+# --------------------------------------------------------------------------- offline math
+MATHJAX_FILES = ("tex-chtml.js", "output/chtml/fonts/woff-v2")
+
+
+def mathjax_dir() -> Path:
+    """MathJax 3 as the ``sphinx-mathjax-offline`` package ships it (the docs extra pins it)."""
+    spec = importlib.util.find_spec("sphinx-mathjax-offline")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError('MathJax for the offline site: pip install -c constraints.txt -e ".[docs]"')
+    return Path(next(iter(spec.submodule_search_locations))) / "static" / "mathjax"
+
+
+def copy_mathjax(app: Sphinx, exc: Exception | None) -> None:
+    """Copies the one MathJax bundle the pages load and its fonts next to them: math renders offline."""
+    import shutil
+
+    if exc is not None or app.builder.format != "html":
+        return
+    source, target = mathjax_dir(), Path(app.outdir) / "_static" / "mathjax"
+    for name in MATHJAX_FILES:
+        (target / name).parent.mkdir(parents=True, exist_ok=True)
+        if (source / name).is_dir():
+            shutil.copytree(source / name, target / name, dirs_exist_ok=True)
+        else:
+            shutil.copy2(source / name, target / name)
+
+
+# --------------------------------------------------------------------------- the layers
+def layers() -> list[tuple[str, ...]]:
+    """``tests/test_layers.py``'s ``LAYERS``, top to bottom: the one definition the test enforces."""
+    import ast
+
+    tree = ast.parse((ROOT / "tests" / "test_layers.py").read_text())
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(getattr(t, "id", None) == "LAYERS" for t in node.targets):
+            return [tuple(ast.literal_eval(group)) for group in node.value.elts]
+    raise ValueError("tests/test_layers.py has no LAYERS list")
+
+
+class Layers(SphinxDirective):
+    """``.. layers::``: the package's layers as ``tests/test_layers.py`` enforces them, top first."""
+
+    def run(self) -> list[nodes.Node]:
+        """One numbered item per layer, naming its subpackages or modules."""
+        self.env.note_dependency(str(ROOT / "tests" / "test_layers.py"))
+        lines = []
+        for i, group in enumerate(layers(), 1):
+            names = ", ".join(
+                f"``torchrl_robust.{n}`` (private)" if n.startswith("_") else f":mod:`torchrl_robust.{n}`"
+                for n in group
+            )
+            lines.append(f"{i}. {names}")
+        return _parse(self, [*lines, ""])
+
+
 # --------------------------------------------------------------------------- the API reference
-def public_names() -> dict[str, str]:
-    """``{module.name: canonical path}`` for every name in every ``__all__`` of the package."""
+def public_names(packages: list[str] | tuple[str, ...] = (PACKAGE,)) -> dict[str, str]:
+    """``{module.name: canonical path}`` for every name in every ``__all__`` of the packages."""
     found = {}
-    package = importlib.import_module(PACKAGE)
-    modules = [PACKAGE] + [
-        m.name
-        for m in pkgutil.walk_packages(package.__path__, f"{PACKAGE}.")
-        if not any(part.startswith("_") for part in m.name.split("."))  # _specs, __main__: private
-    ]
+    modules = []
+    for name in packages:
+        package = importlib.import_module(name)
+        modules.append(name)
+        modules += [
+            m.name
+            for m in pkgutil.walk_packages(getattr(package, "__path__", []), f"{name}.")
+            if not any(part.startswith("_") for part in m.name.split("."))  # _specs, __main__: private
+        ]
     for module_name in modules:
         module = importlib.import_module(module_name)
         for name in getattr(module, "__all__", ()):
@@ -303,12 +379,8 @@ class ApiModule(SphinxDirective):
         if own:
             lines[0:2] = [f".. automodule:: {name}", f"   :members: {', '.join(own)}", ""]
         if reexported:
-            lines.append(f"Also importable from ``{name}`` (documented where they are defined):")
-            lines.append("")
-            for member in reexported:
-                target = canonical(module, member)
-                lines.append(f"- :py:obj:`{member} <{target}>`")
-            lines.append("")
+            links = ", ".join(f":py:obj:`{member} <{canonical(module, member)}>`" for member in reexported)
+            lines.extend([f"Importable from ``{name}`` (each documented where it is defined): {links}.", ""])
         return _parse(self, lines)
 
 
@@ -337,7 +409,8 @@ class ApiPackage(SphinxDirective):
             raise self.error(f"{name} has no public submodule {', '.join(unknown)}")
         lines = [f".. api-module:: {name}", ""]
         for sub in first + [m for m in found if m not in first]:
-            lines.extend([f".. api-module:: {name}.{sub}", ""])
+            title = f"``{name}.{sub}``"
+            lines.extend([title, "~" * len(title), "", f".. api-module:: {name}.{sub}", ""])
         self.env.note_dependency(str(Path(inspect.getsourcefile(package)).parent))
         return _parse(self, lines)
 
@@ -358,13 +431,25 @@ def check_docstring(app: Sphinx, what: str, name: str, obj: Any, options: Any, l
 
 
 def check_all_documented(app: Sphinx, env: Any) -> None:
-    """Every name in an ``__all__`` of the package is documented somewhere in the site."""
+    """Every name in an ``__all__`` of the package is documented somewhere in the site.
+
+    autodoc leaves a member without a docstring out of ``:members:`` silently: this is where a
+    public name without one fails the build.
+    """
     documented = set(env.get_domain("py").objects)
-    missing = sorted({c for c in public_names().values() if c not in documented})
-    for path in missing:
-        LOG.warning(
-            "%s is public (in an __all__) but not in the API reference: add its module to docs/api/", path
-        )
+    for path in sorted(
+        {c for c in public_names(app.config.trr_api_packages).values() if c not in documented}
+    ):
+        module_name, _, name = path.rpartition(".")
+        obj = getattr(importlib.import_module(module_name), name, None)
+        if (inspect.isclass(obj) or inspect.isroutine(obj)) and not inspect.getdoc(obj):
+            LOG.warning("%s has no docstring: public names (in an __all__) need one (Google style)", path)
+        else:
+            LOG.warning(
+                "%s is public (in an __all__) but not in the API reference: document it (a #: comment "
+                "for a constant) and make sure docs/api/ documents its module",
+                path,
+            )
 
 
 def _lookup(module_name: str, target: str) -> str | None:
@@ -424,6 +509,20 @@ def resolve_reexport(app: Sphinx, env: Any, node: Any, contnode: Any) -> Any:
     return None
 
 
+def python_signature_defaults(
+    app: Sphinx, what: str, name: str, obj: Any, options: Any, signature: str | None, annotation: str | None
+) -> tuple[str | None, str | None] | None:
+    """Defaults that print as no Python (``-inf``, a dataclass's ``<factory>``) written as Python.
+
+    Sphinx parses a signature as Python; one that fails falls back to splitting it at every comma,
+    which breaks its annotations into unresolvable pieces.
+    """
+    if not signature:
+        return None
+    fixed = re.sub(r"(=\s*)(-?)inf\b", r"\1\2math.inf", signature).replace("<factory>", "...")
+    return (fixed, annotation) if fixed != signature else None
+
+
 _COLON = "\u2063TRRCOLON\u2063"  # a placeholder napoleon does not split on
 
 
@@ -455,14 +554,19 @@ def restore_attribute_colon(
 
 def setup(app: Sphinx) -> dict[str, Any]:
     """Registers the directives and the checks."""
+    app.add_config_value("trr_api_packages", [PACKAGE], "env")
+    app.connect("build-finished", copy_mathjax)
     app.add_directive("config-reference", ConfigReference)
     app.add_directive("config-groups", ConfigGroups)
+    app.connect("source-read", title_generated_reports)
+    app.add_directive("layers", Layers)
     app.add_directive("api-module", ApiModule)
     app.add_directive("api-package", ApiPackage)
     app.connect("autodoc-process-docstring", hide_attribute_colon, priority=100)  # before napoleon
     app.connect("autodoc-process-docstring", restore_attribute_colon, priority=900)  # after it
     app.connect("autodoc-process-docstring", check_docstring)
     app.connect("autodoc-skip-member", skip_private_aliases)
+    app.connect("autodoc-process-signature", python_signature_defaults)
     app.connect("env-check-consistency", check_all_documented)
     app.connect("missing-reference", resolve_reexport)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
