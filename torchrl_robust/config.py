@@ -286,7 +286,9 @@ class EARSACConfig(EARDDPGConfig, SACConfig):
     name: str = "ear_sac"
 
 
-#: name -> schema; the ``algo`` config group's ``<name>_schema`` nodes
+#: name -> schema; the ``algo`` config group's ``<name>_schema`` nodes (listed in the config reference)
+#:
+#: :meta hide-value:
 ALGO_CONFIGS: dict[str, type[AlgoConfig]] = {
     c.name: c
     for family in (

@@ -282,6 +282,28 @@ def copy_mathjax(app: Sphinx, exc: Exception | None) -> None:
             shutil.copy2(source / name, target / name)
 
 
+# --------------------------------------------------------------------------- the notebooks' pages
+NOTEBOOK_NOTE = (
+    "```{note}\n"
+    "This page shows the notebook as it is stored: without outputs (the site's build does not run it; "
+    "`tests/test_notebooks.py` runs it in fast mode in every test run). "
+    "Run it to see the tables and plots: {doc}`index` says how.\n"
+    "```"
+)
+
+
+def note_unexecuted_notebooks(app: Sphinx, docname: str, source: list[str]) -> None:
+    """A notebook's page says, under its title, that it is rendered without outputs."""
+    import json
+
+    if app.env.doc2path(docname).suffix != ".ipynb" or app.config.nb_execution_mode != "off":
+        return
+    notebook = json.loads(source[0])
+    cell = {"cell_type": "markdown", "metadata": {}, "source": NOTEBOOK_NOTE}
+    notebook["cells"][1:1] = [cell]  # after the title cell
+    source[0] = json.dumps(notebook)
+
+
 # --------------------------------------------------------------------------- the layers
 def layers() -> list[tuple[str, ...]]:
     """``tests/test_layers.py``'s ``LAYERS``, top to bottom: the one definition the test enforces."""
@@ -559,6 +581,7 @@ def setup(app: Sphinx) -> dict[str, Any]:
     app.add_directive("config-reference", ConfigReference)
     app.add_directive("config-groups", ConfigGroups)
     app.connect("source-read", title_generated_reports)
+    app.connect("source-read", note_unexecuted_notebooks)
     app.add_directive("layers", Layers)
     app.add_directive("api-module", ApiModule)
     app.add_directive("api-package", ApiPackage)

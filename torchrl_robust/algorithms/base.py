@@ -162,6 +162,8 @@ class RobustAlgorithm(Algorithm):
 
 
 #: The registry: ``name`` -> algorithm class, filled by :func:`register_algorithm`.
+#:
+#: :meta hide-value:
 ALGORITHMS: dict[str, type[Algorithm]] = {}
 
 

@@ -51,6 +51,8 @@ SECTIONS = (
 )
 
 #: The report's layout when no ``--template`` is given: every section of :data:`SECTIONS`, in order.
+#:
+#: :meta hide-value:
 DEFAULT_TEMPLATE = """$training_cost
 
 $runs
