@@ -96,8 +96,9 @@ def test_the_config_reference_lists_every_key_of_the_schema(site):
     assert "+preset=tessler" in page and "env=Hopper-v4" in page  # the config groups
 
 
-def test_a_missing_meaning_or_docstring_fails_the_build(tmp_path):
-    """The checks are real: a key without an Attributes: entry, a public name without a docstring."""
+def test_a_missing_meaning_docstring_or_reference_fails_the_build(tmp_path):
+    """The checks are real: a key without an Attributes: entry, a public name without a docstring, a
+    reference to nothing."""
     sys.path.insert(0, str(DOCS / "_ext"))
     try:
         import trr_docs
@@ -117,8 +118,8 @@ def test_a_missing_meaning_or_docstring_fails_the_build(tmp_path):
 
     with pytest.raises(ValueError, match="no meaning for undocumented"):
         trr_docs.config_rows(Partly, Partly(), "x.", "group x")
-    # a tiny site whose module has a public function without a docstring
-    probe = '"""A probe."""\n\n__all__ = ["f"]\n\n\ndef f():\n    pass\n'
+    # a tiny site whose module has a public function without a docstring and a broken reference
+    probe = '"""A probe: see :func:`no_such_function`."""\n\n__all__ = ["f"]\n\n\ndef f():\n    pass\n'
     (tmp_path / "torchrl_robust_probe.py").write_text(probe)
     (tmp_path / "src").mkdir()
     (tmp_path / "src" / "conf.py").write_text(
@@ -127,24 +128,17 @@ def test_a_missing_meaning_or_docstring_fails_the_build(tmp_path):
         sys.path[:0] = [{str(tmp_path)!r}, {str(DOCS / "_ext")!r}]
         extensions = ["sphinx.ext.autodoc", "sphinx.ext.napoleon", "trr_docs"]
         trr_api_packages = ["torchrl_robust_probe"]
+        nitpicky = True
         """)
     )
     index = "Probe\n=====\n\n.. automodule:: torchrl_robust_probe\n   :members:\n"
     (tmp_path / "src" / "index.rst").write_text(index)
-    cmd = [
-        sys.executable,
-        "-m",
-        "sphinx",
-        "-W",
-        "-q",
-        "-b",
-        "html",
-        str(tmp_path / "src"),
-        str(tmp_path / "o"),
-    ]
+    cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(tmp_path / "src"),
+           str(tmp_path / "o")]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert proc.returncode != 0, "a public function without a docstring built"
+    assert proc.returncode != 0, "a public function without a docstring, and a broken reference, built"
     assert "torchrl_robust_probe.f has no docstring" in proc.stderr, proc.stderr[-3000:]
+    assert "reference target not found: no_such_function" in proc.stderr, proc.stderr[-3000:]
 
 
 def test_getting_started_includes_the_readmes_set_up_commands():
@@ -254,3 +248,17 @@ def test_the_design_pages_layers_are_the_layer_tests(site):
     text = _text(site / "design.html")
     positions = [text.index(f"torchrl_robust.{group[0]}") for group in LAYERS]
     assert positions == sorted(positions)
+
+
+def test_the_results_pages_cost_table_is_the_benchmarks():
+    """The training-cost table on the results page is benchmarks/results_hopper_cpu.json's, cell for cell."""
+    rows = {
+        r["case"]: r
+        for r in json.loads((ROOT / "benchmarks" / "results_hopper_cpu.json").read_text())["rows"]
+    }
+    cases = ["ddpg", "ar_10_extra", "ar_1_extra", "ar_1_alternate", "ear", "ear_sign", "floor"]
+    seconds = " | ".join(f"{rows[c]['sec_per_1k_median']:.2f}" for c in cases)
+    ratios = " | ".join(f"{rows[c]['ratio_to_ar_1_extra']:.2f}" for c in cases)
+    page = _page("studies.md").splitlines()
+    assert f"| s / 1k steps | {seconds} |" in page
+    assert f"| / AR-DDPG 1:1 | {ratios} |" in page
