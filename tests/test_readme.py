@@ -1,15 +1,6 @@
 import json
-import math
-import os
 import re
-import shlex
-import subprocess
-import sys
 from pathlib import Path
-
-import pytest
-
-from torchrl_robust.evaluation.cost import same_vm_cost
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,79 +33,47 @@ def _python_blocks():
     return re.findall(r"```python\n(.*?)```", text, re.S)
 
 
-def test_readme_python_blocks_run(tmp_path, monkeypatch):
-    """The component examples run top to bottom in one namespace, as a reader would paste them."""
+def test_readme_python_block_runs(tmp_path, monkeypatch):
+    """The reuse example runs as a reader would paste it (the tutorial's blocks: tests/test_docs.py)."""
     monkeypatch.chdir(tmp_path)
     blocks = _python_blocks()
-    assert len(blocks) >= 4
+    assert len(blocks) == 1 and len(blocks[0].splitlines()) <= 16
     namespace: dict = {}
-    for block in blocks:
-        exec(compile(block, "README.md", "exec"), namespace)
+    exec(compile(blocks[0], "README.md", "exec"), namespace)
+    data = namespace["data"]
+    assert data["next", "executed_action"].shape == data["action"].shape  # the env ran the mix
+    assert namespace["actor"].module[0].weight.grad is not None  # the loss trained the actor
 
 
-def _table_commands(prefix):
+def test_readmes_links_resolve():
+    """Every relative link of the front door points at a file of the repository (the site's pages)."""
     text = (ROOT / "README.md").read_text()
-    section = text[text.index("## Commands") : text.index("### Robustness evaluation")]
-    return [c for c in re.findall(r"`([^`]+)`", section) if c.startswith(prefix)]
+    targets = [t for t in re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text) if not t.startswith("http")]
+    assert any(t.startswith("docs/") for t in targets)
+    missing = [t for t in targets if not (ROOT / t).exists()]
+    assert not missing, missing
 
 
-def test_every_run_py_command_in_the_readme_composes(tmp_path):
-    """Each `python run.py ...` of the command table composes (launchers, presets) and validates."""
-    from hydra import compose, initialize_config_dir
+def test_readmes_headline_table_is_the_studys_results():
+    """The Hopper-v4 table of the README, row for row, from the second edition's results.json."""
+    import statistics
 
-    from torchrl_robust.config import register_configs, to_config, validate_config
-
-    register_configs()
-    commands = _table_commands("python run.py")
-    assert len(commands) >= 12
-    for command in commands:
-        args = shlex.split(re.sub(r"<[^>]+>", str(tmp_path), command))[2:]
-        overrides = [a for a in args if a != "-m"]
-        # a multirun's comma lists: compose the first value of each
-        # (a comma inside [...] is a list's, not the sweep's: seeds=[0,1,2])
-        sweep_comma = r",(?![^\[]*\])"
-        overrides = [
-            re.split(sweep_comma, o)[0] if "=" in o and not o.startswith("hydra") else o for o in overrides
-        ]
-        with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-            cfg = compose("config", overrides=overrides, return_hydra_config=True)
-        validate_config(to_config({k: v for k, v in cfg.items() if k != "hydra"}))
-
-
-@pytest.mark.slow
-def test_benchmark_commands_run(tmp_path):
-    """The README's benchmark scripts, with tiny budgets."""
-    assert len(_table_commands("python benchmarks/")) == 3
-    env = {**os.environ, "WANDB_MODE": "disabled"}
-    out = tmp_path / "speed.json"
-    cases = "ddpg,ar_1_extra,ear,floor"
-    cmd = [sys.executable, "benchmarks/train_speed.py", "--env", "Pendulum-v1", "--frames-per-round", "50",
-           "--rounds", "1", "--warmup", "100", "--cases", cases, "--out", str(out)]  # fmt: skip
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    rows = {r["case"]: r for r in json.loads(out.read_text())["rows"]}
-    assert (
-        set(rows) == {"ddpg", "ar_1_extra", "ear", "floor"} and rows["ar_1_extra"]["ratio_to_ar_1_extra"] == 1
-    )
-    # each case names its algorithm as the report does, so a study report can pair it with its runs
-    assert [rows[c]["label"] for c in ("ddpg", "ar_1_extra", "ear", "floor")] == [
-        "DDPG", "AR-DDPG (1:1)", "EAR-DDPG", None]  # fmt: skip
-    cost = {c["label"]: c for c in same_vm_cost(json.loads(out.read_text()), "AR-DDPG (1:1)")}
-    assert cost["AR-DDPG (1:1)"]["ratio_median"] == 1 and cost["EAR-DDPG"]["ratio_median"] > 0
-    out = tmp_path / "vertex.json"
-    cmd = [sys.executable, "benchmarks/vertex_search.py", "--dims", "3", "--batches", "4", "--out", str(out)]
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    assert {r["search"] for r in json.loads(out.read_text())} == {"exhaustive", "sign"}
-    out = tmp_path / "parity.json"
-    cmd = [sys.executable, "benchmarks/learning_parity.py", "--frames", "1200", "--random-frames", "600",
-           "--seeds", "0", "--jobs", "1", "--eval-episodes", "1", "--workdir", str(tmp_path),
-           "--out", str(out)]  # fmt: skip
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    parity = json.loads(out.read_text())
-    assert {r["side"] for r in parity["rows"]} == {"project", "hand"}
-    assert all(math.isfinite(r["return"]) and r["episode_length"] >= 1 for r in parity["rows"])
+    results = json.loads((ROOT / "docs" / "results" / "hopper-v4" / "results.json").read_text())
+    readme = (ROOT / "README.md").read_text().splitlines()
+    labels = ["DDPG", "AR-DDPG (10:1)", "AR-DDPG (1:1)", "EAR-DDPG", "TD3", "AR-TD3 (1:1)", "EAR-TD3"]
+    for label in labels:
+        scores, iqm = results["per_algorithm"][label], results["aggregates"][label]
+        checks = [c["q_bias_ratio"] for run, c in results["run_checks"].items() if run.split("|")[0] == label]
+        q = statistics.median(checks)
+        cost = next(c for c in results["same_vm_cost"] if c["label"] == label and c["seeds"] == 1)
+        ratio = f"{q:.2f}" if q < 1 else f"{q:.1f}"
+        row = (
+            f"| {label} | {scores['grid_mean']['n']} | {scores['grid_mean']['mean']:.0f} | "
+            f"{scores['worst_cell']['mean']:.0f} | {scores['judge_attacked']['mean']:.0f} | "
+            f"{iqm['iqm']:.0f} [{iqm['iqm_ci_low']:.0f}, {iqm['iqm_ci_high']:.0f}] | {ratio} | "
+            f"{cost['ratio_median']:.2f} |"
+        )
+        assert row in readme, row
 
 
 def test_command_1s_time_is_the_benchmarks():
