@@ -287,3 +287,85 @@ def test_a_signal_during_the_final_evaluation_ends_with_interrupted_and_the_reru
     assert second["status"] == "complete" and second["final_eval_return"] == first["final_eval_return"]
     assert (tmp_path / "metrics.csv").read_text() == rows  # no second final evaluation
     assert json.loads((tmp_path / "result.json").read_text())["status"] == "complete"
+
+
+# ---------------------------------------------------------------- log noise the user cannot act on
+_NOISE = (
+    "info_dict_reader does not have specs",
+    "check_env_specs succeeded",
+    "Nested TransformedEnvs",
+    "settotalmass",
+)
+
+
+def test_building_the_projects_envs_prints_no_notice_about_torchrl_or_mujoco_internals(capfd, monkeypatch):
+    """A seed-stacked HalfCheetah env (vector env: TorchRL's info reader and nesting; MuJoCo's XML)."""
+    import logging
+    import warnings
+
+    import torchrl.envs.transforms._base as transforms_base
+
+    from torchrl_robust.config import EnvConfig
+    from torchrl_robust.trainers.factories import make_env
+
+    # TorchRL warns about nesting once per process: let it warn here, whatever ran before
+    monkeypatch.setattr(transforms_base, "_AUTO_UNWRAP_WARNING_EMITTED", False)
+    monkeypatch.setattr("torchrl._utils.RL_WARNINGS", True)
+    logged: list[str] = []
+    handler = logging.Handler()
+    handler.emit = lambda record: logged.append(record.getMessage())
+    torchrl_logger = logging.getLogger("torchrl")
+    torchrl_logger.addHandler(handler)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            env = make_env(EnvConfig(name="HalfCheetah-v5"), 0.1, num_envs=2)
+            env.rollout(3)
+    finally:
+        torchrl_logger.removeHandler(handler)
+    out, err = capfd.readouterr()
+    said = "\n".join([out, err, *logged, *(str(w.message) for w in caught)])
+    assert not [n for n in _NOISE if n in said], said
+    assert env.batch_size == (2,)
+
+
+def test_other_mujoco_warnings_still_reach_the_user_and_the_handler_is_restored(capfd):
+    import mujoco
+
+    from torchrl_robust.envs.quiet import quiet_env_construction
+
+    before = mujoco.get_mju_user_warning()
+    with quiet_env_construction():
+        handler = mujoco.get_mju_user_warning()
+        handler("compiler attribute 'settotalmass' is deprecated and will be removed")
+        handler("Nan, Inf or huge value in QACC at DOF 0. The simulation is unstable.")
+    assert mujoco.get_mju_user_warning() is before
+    err = capfd.readouterr().err
+    assert "WARNING: Nan, Inf or huge value in QACC" in err
+    assert "settotalmass" not in err
+
+
+def test_torchrl_warns_about_init_tracker_for_any_policy_unless_the_collector_is_told():
+    """Why the README's and the tutorial's Collector pass ``auto_register_policy_transforms=False``.
+
+    TorchRL 0.15's ``Collector`` warns (FutureWarning) for every policy whenever the env has no
+    ``InitTracker``, ours or not; the project's modules need no env transform, so ``False``
+    (never modify the env) is the accurate answer. If TorchRL stops warning, this says so.
+    """
+    import warnings
+
+    env = TransformedEnv(GymEnv("Hopper-v4"), Compose(DoubleToFloat(), ActionMixTransform(alpha=ALPHA)))
+    spec = env.full_action_spec_unbatched["action"]
+    n_obs = env.observation_spec["observation"].shape[-1]
+    policy = TensorDictSequential(
+        make_actor(n_obs, spec), VertexAdversaryModule(make_critic(n_obs, spec.shape[-1]), spec, alpha=ALPHA)
+    )
+    for flag in (None, False):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            collector = Collector(
+                env, policy, frames_per_batch=8, total_frames=8, auto_register_policy_transforms=flag
+            )
+            collector.shutdown()
+        told = [w for w in caught if w.category is FutureWarning and "InitTracker" in str(w.message)]
+        assert bool(told) == (flag is None), [str(w.message) for w in caught]

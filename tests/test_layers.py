@@ -101,4 +101,5 @@ def test_no_import_circles_between_modules():
 
 @pytest.mark.parametrize("module", ["torchrl_robust.config"])
 def test_config_imports_only_the_mixing_check(module):
-    assert _imports()[module] <= {"torchrl_robust.modules.mixing"}
+    # and, inside the env probe only, the construction that drops MuJoCo's settotalmass notice
+    assert _imports()[module] <= {"torchrl_robust.modules.mixing", "torchrl_robust.envs.quiet"}

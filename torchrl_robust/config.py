@@ -826,7 +826,10 @@ def _action_space(env_name: str) -> tuple[str, tuple[int, ...], bool]:
     import gymnasium as gym
     import numpy as np
 
-    env = gym.make(env_name)
+    from torchrl_robust.envs.quiet import quiet_env_construction
+
+    with quiet_env_construction():
+        env = gym.make(env_name)
     try:
         space = env.action_space
         bounded = isinstance(space, gym.spaces.Box) and bool(

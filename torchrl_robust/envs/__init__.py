@@ -2,5 +2,12 @@
 
 from torchrl_robust.envs.action_mix import ActionMixTransform
 from torchrl_robust.envs.mujoco_params import MujocoParams, MujocoPerturbation, set_mujoco_scales
+from torchrl_robust.envs.quiet import quiet_env_construction
 
-__all__ = ["ActionMixTransform", "MujocoParams", "MujocoPerturbation", "set_mujoco_scales"]
+__all__ = [
+    "ActionMixTransform",
+    "MujocoParams",
+    "MujocoPerturbation",
+    "quiet_env_construction",
+    "set_mujoco_scales",
+]

@@ -36,6 +36,7 @@ from torchrl_robust.algorithms import Algorithm, make_algorithm
 from torchrl_robust.config import Config, Device, EnvConfig, Noise, NoiseTarget
 from torchrl_robust.envs.action_mix import ActionMixTransform
 from torchrl_robust.envs.mujoco_params import MujocoPerturbation
+from torchrl_robust.envs.quiet import quiet_env_construction
 from torchrl_robust.modules.alpha import AlphaSchedule
 from torchrl_robust.modules.networks import make_actor, make_critic
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
@@ -98,6 +99,19 @@ def make_env(
             with every MuJoCo model reachable for perturbations. ``set_seed(s)`` seeds
             copy ``i`` with ``s + i``, as ``k`` single envs seeded ``s, s + 1, …`` would be.
     """
+    with quiet_env_construction():
+        return _make_env(cfg, alpha, noise_std, obs_norm, perturbable, track_init, num_envs)
+
+
+def _make_env(
+    cfg: EnvConfig,
+    alpha: float | AlphaSchedule,
+    noise_std: float,
+    obs_norm: ObservationNorm | None,
+    perturbable: bool,
+    track_init: bool,
+    num_envs: int,
+) -> TransformedEnv:
     kwargs = {} if cfg.max_episode_steps is None else {"max_episode_steps": cfg.max_episode_steps}
     if num_envs > 0:
         import gymnasium as gym
@@ -130,7 +144,9 @@ def make_env(
             )
         )
     transforms.append(ActionMixTransform(alpha=alpha, noise_std=noise_std))
-    env = TransformedEnv(base, Compose(*transforms))
+    # a vector env's GymWrapper is a TransformedEnv already (VecGymEnvTransform): merge into
+    # it, as TorchRL does by default, without its warning about doing so
+    env = TransformedEnv(base, Compose(*transforms), auto_unwrap=True)
     if norm is not None and obs_norm is None:
         norm.init_stats(num_iter=cfg.obs_norm_steps, reduce_dim=0, cat_dim=0)
     return env
