@@ -364,6 +364,78 @@ def test_adversary_loss_is_the_twins_minimum_at_a_protagonist_sample():
         ARSACAdversaryLoss(actor, adversary)
 
 
+def test_network_adversary_reads_target_copies_in_the_td_target_and_live_ones_elsewhere():
+    """AR-SAC with every target copy apart from its live one: each piece reads the copy it should.
+
+    TD target: the target adversary and the target twins; actor loss: the live adversary and the
+    live twins; adversary loss: the live twins. (A fresh loss has target == live, so a swap of the
+    two copies in any of the three would pass the tests above.)
+    """
+    actor, critic, adversary = nets(7)
+    alpha, gamma = 0.35, 0.9
+    loss = robust("network", actor, critic, adversary, alpha, alpha_init=0.6)
+    loss.make_value_estimator(gamma=gamma)
+    adversary_loss = ARSACAdversaryLoss(loss, adversary)
+    with torch.no_grad():
+        loss.target_qvalue_network_params.apply_(lambda p: p + 0.5 * torch.randn_like(p))
+        loss.target_adversary_network_params.apply_(lambda p: p + 2.0 * torch.randn_like(p))
+    temperature = loss.temperature
+    data = batch(8, alpha=alpha)
+    obs, next_obs = data["observation"], data["next", "observation"]
+
+    def adversary_at(params, observation):
+        with torch.no_grad(), params.to_module(adversary):
+            return adversary(TensorDict({"observation": observation}, [B]))["adversary_action"]
+
+    def twin_min(params, observation, action):
+        return torch.stack([q_of(critic, params[i], observation, action) for i in range(2)]).min(0).values
+
+    live_q, target_q = loss.qvalue_network_params.detach(), loss.target_qvalue_network_params
+    live_adv, target_adv = loss.adversary_network_params.detach(), loss.target_adversary_network_params
+    assert not torch.allclose(adversary_at(live_adv, next_obs), adversary_at(target_adv, next_obs))
+
+    # TD target: r + γ(1 - terminated)(min_i Q_i'(s', mix(a', ā'_target(s'))) - τ·log π(a'|s'))
+    torch.manual_seed(21)
+    _, meta = loss.loss_value(data)
+    torch.manual_seed(21)
+    with torch.no_grad():
+        next_action, next_log_prob = compute_rsample_log_prob(
+            actor.get_dist(TensorDict({"observation": next_obs}, [B]))
+        )
+        mixed = mix_actions(next_action, adversary_at(target_adv, next_obs), alpha)
+        next_value = twin_min(target_q, next_obs, mixed) - temperature * next_log_prob
+    torch.testing.assert_close(meta["next_state_value"], next_value, rtol=1e-5, atol=1e-5)
+    not_terminated = (~data["next", "terminated"]).float().squeeze(-1)
+    expected = data["next", "reward"].squeeze(-1) + gamma * not_terminated * next_value
+    torch.testing.assert_close(meta["target_value"], expected, rtol=1e-5, atol=1e-5)
+
+    # actor loss: τ·log π(a|s) - min_i Q_i(s, mix(a, ā_live(s))), value and gradient
+    torch.manual_seed(22)
+    loss_actor, _ = loss.loss_actor(data)
+    loss_actor.backward()
+    ours = [p.grad.clone() for p in actor.parameters()]
+    actor.zero_grad(set_to_none=True)
+    torch.manual_seed(22)
+    action, log_prob = compute_rsample_log_prob(actor.get_dist(TensorDict({"observation": obs}, [B])))
+    by_hand = (
+        temperature * log_prob - twin_min(live_q, obs, mix_actions(action, adversary_at(live_adv, obs), alpha))
+    ).mean()
+    torch.testing.assert_close(loss_actor, by_hand, rtol=1e-5, atol=1e-5)
+    by_hand.backward()
+    for g, want in zip(ours, (p.grad for p in actor.parameters()), strict=True):
+        torch.testing.assert_close(g, want, rtol=1e-4, atol=1e-6)
+    actor.zero_grad(set_to_none=True)
+
+    # adversary loss: the live twins at the mix of a protagonist sample with ā_live(s)
+    torch.manual_seed(23)
+    out = adversary_loss(data)
+    torch.manual_seed(23)
+    with torch.no_grad():
+        action = actor.get_dist(TensorDict({"observation": obs}, [B])).rsample()
+        q = twin_min(live_q, obs, mix_actions(action, adversary_at(live_adv, obs), alpha))
+    torch.testing.assert_close(out["loss_adversary"], q.mean(), rtol=1e-5, atol=1e-5)
+
+
 # ---------------------------------------------------------------------- TorchRL's loss contract
 
 
