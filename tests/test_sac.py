@@ -449,6 +449,9 @@ def test_errors():
         RobustSACLoss(actor, critic, deepcopy(critic))
     with pytest.raises(TypeError, match="not a list"):
         RobustSACLoss(actor, [critic, deepcopy(critic)])
+    # a deterministic policy (the DDPG/TD3 actor) has no distribution: named, not an IndexError in SACLoss
+    with pytest.raises(TypeError, match="stochastic actor_network.*make_stochastic_actor"):
+        RobustSACLoss(make_actor(SPEC, NET), critic, action_spec=SPEC)
     loss = robust("exhaustive", actor, critic, adversary, 0.2)
     with pytest.raises(ValueError, match=r"executed_action='executed_action' is the root key"):
         loss.set_keys(executed_action="executed_action")

@@ -251,6 +251,15 @@ class RobustSACLoss(AlphaReader, SACLoss):
                 "RobustSACLoss takes one qvalue_network (duplicated into num_qvalue_nets critics), not a "
                 "list: the adversary searches the critics the loss trains from that one module."
             )
+        if not callable(getattr(actor_network, "get_dist", None)) or not getattr(
+            actor_network, "dist_sample_keys", None
+        ):
+            raise TypeError(
+                f"RobustSACLoss needs a stochastic actor_network (a ProbabilisticActor whose sample and "
+                f"log-probability SAC trains), got {type(actor_network).__name__} with no distribution; "
+                "build it with torchrl_robust.modules.networks.make_stochastic_actor (a deterministic policy "
+                "goes with RobustDDPGLoss / RobustTD3Loss)."
+            )
         super().__init__(
             actor_network,
             qvalue_network,
