@@ -97,11 +97,13 @@ def make_stochastic_actor(
         >>> spec = Bounded(-torch.ones(2), 2 * torch.ones(2))
         >>> actor = make_stochastic_actor(spec, NetworkConfig(actor_cells=[8]))
         >>> td = TensorDict({"observation": torch.randn(4, 3)}, [4])
-        >>> a = actor(td.clone())["action"]  # a sample (the default, random exploration)
-        >>> bool(((a >= -1) & (a <= 2)).all())
-        True
-        >>> with set_exploration_type(ExplorationType.DETERMINISTIC):
-        ...     torch.equal(actor(td.clone())["action"], actor(td.clone())["action"])
+        >>> with set_exploration_type(ExplorationType.RANDOM):  # a sample: what a Collector runs
+        ...     a, b = actor(td.clone())["action"], actor(td.clone())["action"]
+        >>> bool(((a >= -1) & (a <= 2)).all()), torch.equal(a, b)
+        (True, False)
+        >>> with set_exploration_type(ExplorationType.DETERMINISTIC):  # the evaluation's action
+        ...     mean = actor(td.clone())["action"]
+        >>> torch.equal(actor(td.clone())["action"], mean)  # outside any context: deterministic too
         True
         >>> actor.get_dist(td.clone()).log_prob(a).shape
         torch.Size([4])
