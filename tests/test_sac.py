@@ -362,6 +362,11 @@ def test_adversary_loss_is_the_twins_minimum_at_a_protagonist_sample():
     torch.testing.assert_close(out["loss_adversary"], q.mean(), rtol=1e-5, atol=1e-5)
     with pytest.raises(TypeError, match="RobustSACLoss it plays against"):
         ARSACAdversaryLoss(actor, adversary)
+    # another network than the one the SAC loss holds would train an adversary no TD target uses
+    with pytest.raises(ValueError, match="not the adversary network"):
+        ARSACAdversaryLoss(loss, deepcopy(adversary))
+    with pytest.raises(ValueError, match="not the adversary network"):
+        ARSACAdversaryLoss(robust("exhaustive", actor, critic, None, 0.3), adversary)
 
 
 def test_network_adversary_reads_target_copies_in_the_td_target_and_live_ones_elsewhere():

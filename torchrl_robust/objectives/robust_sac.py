@@ -609,6 +609,13 @@ class ARSACAdversaryLoss(ARDDPGAdversaryLoss):
                 "for a single critic and a deterministic protagonist use ARDDPGAdversaryLoss(actor, critic, "
                 "adversary)."
             )
+        if not loss.has_adversary_network or loss.adversary_network is not adversary_network:
+            held = type(loss.adversary_network).__name__ if loss.has_adversary_network else "none"
+            raise ValueError(
+                f"ARSACAdversaryLoss got {type(adversary_network).__name__}, not the adversary network the "
+                f"RobustSACLoss holds ({held}): the TD target and the actor loss read that one, so training "
+                "another would change nothing they see. Pass the same object as RobustSACLoss(adversary=...)."
+            )
         super().__init__(
             loss.actor_network,
             loss.qvalue_network,
