@@ -1,11 +1,14 @@
 """Learners or settings? The project's TD3 and DDPG beside Stable-Baselines3's, at the field's settings.
 
     # one job per implementation x algorithm x seed, each in its own process with one torch thread;
-    # a job writes <out>/<impl>-<algo>-seed<s>.json when it finishes (finished jobs are skipped)
+    # a job writes <out>/<impl>-<algo>-seed<s>.json when it finishes (jobs whose JSON is there are
+    # skipped, so pointing --out at the committed record trains only what it lacks); the project's
+    # run folders (checkpoints, buffers) go to --workdir, outside the checkout
     python benchmarks/reference_parity.py train --impl project sb3 --algo td3 --seeds 0 1 2 \
-        --frames 300000 --jobs 2 --out /tmp/reference-parity
+        --frames 300000 --jobs 2 --out benchmarks/reference_parity/runs --workdir /tmp/reference-parity
     # curves with 95% CI bands, the table at 100k / 200k / 300k with Welch's t test, the JSON
-    python benchmarks/reference_parity.py report /tmp/reference-parity --out benchmarks/reference_parity
+    python benchmarks/reference_parity.py report benchmarks/reference_parity/runs \
+        --out benchmarks/reference_parity
 
 Both sides get the settings of CleanRL's ``td3_continuous_action.py`` / ``ddpg_continuous_action.py``
 and the TD3 paper (``SETTINGS`` below): Hopper-v4, 256-256 ReLU actor and critic, a plain critic (no
@@ -239,7 +242,7 @@ def _project_curve(metrics_csv: Path) -> list[dict]:
 # ---------------------------------------------------------------------------------------------- jobs
 
 
-def _job(impl: str, algo: str, seed: int, frames: int, out: str) -> str:
+def _job(impl: str, algo: str, seed: int, frames: int, out: str, workdir: str) -> str:
     torch.set_num_threads(1)
     Path(out).mkdir(parents=True, exist_ok=True)
     path = Path(out) / f"{impl}-{algo}-seed{seed}.json"
@@ -249,7 +252,7 @@ def _job(impl: str, algo: str, seed: int, frames: int, out: str) -> str:
     if impl == "sb3":
         body = train_sb3(algo, seed, frames)
     else:
-        body = train_project(algo, seed, frames, Path(out) / "runs")
+        body = train_project(algo, seed, frames, Path(workdir))
     payload = {
         "impl": impl, "algo": algo, "seed": seed, "frames": frames, "env": ENV, "settings": SETTINGS,
         "started_at": started, "finished_at": time.time(), "machine": _machine(), **body,
@@ -274,7 +277,7 @@ def cmd_train(args) -> None:
     # interleaved, so two processes side by side run one project and one SB3 job
     jobs = [(i, a, s) for s in args.seeds for a in args.algo for i in args.impl]
     with ProcessPoolExecutor(args.jobs) as pool:
-        futures = [pool.submit(_job, i, a, s, args.frames, args.out) for i, a, s in jobs]
+        futures = [pool.submit(_job, i, a, s, args.frames, args.out, args.workdir) for i, a, s in jobs]
         for f in futures:
             print(f.result(), flush=True)
 
@@ -430,7 +433,7 @@ def cmd_report(args) -> None:
     out.mkdir(parents=True, exist_ok=True)
     command = "python benchmarks/reference_parity.py " + " ".join(args.command_line)
     (out / "results.md").write_text(markdown(summary, command))
-    runs_slim = [{k: v for k, v in r.items() if k != "run_dir"} for r in runs]
+    runs_slim = [{k: v for k, v in r.items() if k != "run_dir"} for r in runs]  # a temp path
     (out / "results.json").write_text(json.dumps({"summary": summary, "runs": runs_slim}, indent=1))
     plot(summary, out / "curves.png")
     print(markdown(summary, command))
@@ -448,6 +451,7 @@ def main(argv: list[str] | None = None) -> None:
     t.add_argument("--frames", type=int, default=300_000)
     t.add_argument("--jobs", type=int, default=2, help="processes side by side (one torch thread each)")
     t.add_argument("--out", default=None, help="folder for the jobs' JSON (default: a temp dir)")
+    t.add_argument("--workdir", default=None, help="the project's run folders (default: a temp dir)")
     c = sub.add_parser("check-eval", help="the project's eval env starts where this evaluator does")
     c.add_argument("--seed", type=int, default=0)
     r = sub.add_parser("report", help="curves, table and JSON from a folder of finished jobs")
@@ -458,6 +462,7 @@ def main(argv: list[str] | None = None) -> None:
     args.command_line = argv
     if args.cmd == "train":
         args.out = args.out or tempfile.mkdtemp(prefix="reference-parity-")
+        args.workdir = args.workdir or tempfile.mkdtemp(prefix="reference-parity-runs-")
         cmd_train(args)
     elif args.cmd == "check-eval":
         cmd_check_eval(args)

@@ -97,14 +97,36 @@ def test_readmes_reference_parity_rows_are_the_generated_ones():
 
 
 def test_readmes_reference_parity_prose_is_the_generated_curves():
-    """The sentences under the table: when SB3's run first ran full episodes, how long the project's ran."""
+    """The sentences under the table: when each side first hopped, how seed 0 ended, its 100k return."""
     runs = json.loads((ROOT / "benchmarks" / "reference_parity" / "results.json").read_text())["runs"]
     curve = {(r["impl"], r["algo"], r["seed"]): r["curve"] for r in runs}
-    sb3, ours = curve[("sb3", "td3", 0)], curve[("project", "td3", 0)]
-    first_full = next(c["frames"] for c in sb3 if c["episode_length"] == 1000)
-    falls = sum(c["episode_length"] < 150 for c in ours if c["frames"] <= 220_000)
+    assert sorted(k for k in curve if k[1] == "td3") == [("project", "td3", 0), ("project", "td3", 1),
+                                                         ("sb3", "td3", 0), ("sb3", "td3", 1)]  # fmt: skip
+
+    def first_hop(c):  # the studies' rule, on one evaluation's mean episode
+        return next(
+            (x["frames"] for x in c if x["episode_length"] > 500 and x["return"] / x["episode_length"] > 2),
+            None,
+        )
+
     text = " ".join((ROOT / "README.md").read_text().split())
-    assert f"hopped full-length episodes from {first_full // 1000}k" in text
-    assert falls > len([c for c in ours if c["frames"] <= 220_000]) / 2  # "fell within 150 steps for most"
+    sb3 = [first_hop(curve[("sb3", "td3", s)]) // 1000 for s in (0, 1)]
+    assert (
+        "SB3's first evaluation that hops (episodes over 500 steps at over 2 a step) came at "
+        f"{sb3[0]}k and {sb3[1]}k" in text
+    )
+    assert first_hop(curve[("project", "td3", 0)]) is None
+    assert (
+        f"the project's at {first_hop(curve[('project', 'td3', 1)]) // 1000}k (seed 1) "
+        "and not by 300k (seed 0" in text
+    )
+    ours = curve[("project", "td3", 0)]
     assert f"episodes of about {round(ours[-1]['episode_length'], -2):.0f} steps" in text
-    assert f"at 100k, {ours[9]['return']:.0f}," in text and ours[9]["frames"] == 100_000
+    assert f"seed-0 return at 100k, {ours[9]['return']:.0f}," in text and ours[9]["frames"] == 100_000
+    # "calibrated at 300k": both sides' median Q/MC within 20% of 1
+    table = json.loads((ROOT / "benchmarks" / "reference_parity" / "results.json").read_text())["summary"][
+        "table"
+    ]
+    last = next(r for r in table if r["algo"] == "td3" and r["frames"] == 300_000)
+    assert all(0.8 <= last[side]["q_bias_ratio_median"] <= 1.2 for side in ("project", "sb3"))
+    assert last["welch_p"] > 0.05  # "within noise"
