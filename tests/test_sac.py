@@ -423,7 +423,8 @@ def test_network_adversary_reads_target_copies_in_the_td_target_and_live_ones_el
     torch.manual_seed(22)
     action, log_prob = compute_rsample_log_prob(actor.get_dist(TensorDict({"observation": obs}, [B])))
     by_hand = (
-        temperature * log_prob - twin_min(live_q, obs, mix_actions(action, adversary_at(live_adv, obs), alpha))
+        temperature * log_prob
+        - twin_min(live_q, obs, mix_actions(action, adversary_at(live_adv, obs), alpha))
     ).mean()
     torch.testing.assert_close(loss_actor, by_hand, rtol=1e-5, atol=1e-5)
     by_hand.backward()
@@ -455,7 +456,7 @@ def test_errors():
     with pytest.raises(TypeError, match="not a list"):
         RobustSACLoss(actor, [critic, deepcopy(critic)])
     # a deterministic policy (the DDPG/TD3 actor) has no distribution: named, not an IndexError in SACLoss
-    with pytest.raises(TypeError, match="stochastic actor_network.*make_stochastic_actor"):
+    with pytest.raises(TypeError, match=r"stochastic actor_network.*make_stochastic_actor"):
         RobustSACLoss(make_actor(SPEC, NET), critic, action_spec=SPEC)
     loss = robust("exhaustive", actor, critic, adversary, 0.2)
     with pytest.raises(ValueError, match=r"executed_action='executed_action' is the root key"):
