@@ -53,3 +53,4 @@ hydra:
     # summary.csv / summary.json / plots at the sweep root when a multirun ends (failed jobs listed)
     summary:
       _target_: torchrl_robust.evaluation.summarize.SummaryCallback
+      plots: true  # false: summary.csv / summary.json only (no matplotlib at the end of the sweep)

@@ -176,6 +176,10 @@ def test_grid_job_redoes_only_what_is_not_finished(trained, tmp_path):
     assert "reused" not in job("grid.episodes=2")
 
 
+# the summary callback's tables without its figures (they have their own tests)
+NO_FIGURES = "hydra.callbacks.summary.plots=false"
+
+
 def _run_sweep(sweep_dir, launcher, *overrides, workers=1, timeout=600):
     cmd = [
         sys.executable,
@@ -218,7 +222,8 @@ def test_grid_workers_inside_the_joblib_launcher_match_one_worker(trained, tmp_p
     # inherit and cannot resolve: they died at start and the pool respawned them forever (a hang,
     # hence the timeout)
     run = f"checkpoint={trained / 'ear_ddpg'}"
-    one = _run_sweep(tmp_path / "one", "local", run)
+    # the reference: one worker, in the multirun's own process (no loky worker to start)
+    one = _run_sweep(tmp_path / "one", "basic", run, NO_FIGURES)
     two = _run_sweep(tmp_path / "two", "local", run, workers=2, timeout=300)
     assert two.returncode == 0, two.stderr[-3000:]
     assert "cannot find context" not in two.stderr
@@ -229,7 +234,7 @@ def test_grid_workers_inside_the_joblib_launcher_match_one_worker(trained, tmp_p
 
 def test_failing_job_is_reported_and_the_rest_survive(trained, tmp_path):
     sweep = tmp_path / "failing"
-    proc = _run_sweep(sweep, "local", f"checkpoint={trained / 'ddpg'},{tmp_path / 'no_such_run'}")
+    proc = _run_sweep(sweep, "local", f"checkpoint={trained / 'ddpg'},{tmp_path / 'no_such_run'}", NO_FIGURES)
     assert proc.returncode != 0  # the multirun reports the failure...
     rows = _summary(sweep)  # ...and the summary still has everything
     failed = [r for r in rows if r["status"] == "failed"]
@@ -240,8 +245,10 @@ def test_failing_job_is_reported_and_the_rest_survive(trained, tmp_path):
 
 def test_summary_cli_rebuilds(trained, tmp_path):
     sweep = tmp_path / "cli"
-    assert _run_sweep(sweep, "local", f"checkpoint={trained / 'ear_ddpg'}").returncode == 0
-    for name in ("summary.csv", "summary.json", "mass_curves.png"):
+    # the callback told to draw nothing: the tables only, the figures left to the CLI
+    assert _run_sweep(sweep, "basic", f"checkpoint={trained / 'ear_ddpg'}", NO_FIGURES).returncode == 0
+    assert len(_summary(sweep)) == 2 and not list(sweep.glob("*.png"))
+    for name in ("summary.csv", "summary.json"):
         (sweep / name).unlink()
     proc = subprocess.run(
         [sys.executable, "-m", "torchrl_robust.evaluation", str(sweep)],

@@ -76,8 +76,10 @@ def test_reproduce_script_evaluates_finished_runs_once_and_reports(study, tmp_pa
         "EVAL": str(tmp_path / "eval"),
         "REPORT": str(tmp_path / "report"),
         "RECORD": str(tmp_path / "record"),
+        # the jobs in this process (not a joblib worker that imports torch again) and no sweep figures:
+        # the launcher and the figures have their own tests (test_evaluation.py); the script's logic is here
         "EVAL_OVERRIDES": "grid.masses=[0.5,1.0] grid.frictions=[1.0] grid.episodes=2 "
-        "grid.perturbations=[none,vertex:0.1]",
+        "grid.perturbations=[none,vertex:0.1] hydra/launcher=basic hydra.callbacks.summary.plots=false",
     }
     # an unfinished run is not evaluated: drop one run's result.json (as if it were still training)
     unfinished = sorted((study / "train").glob("*/result.json"))[-1]

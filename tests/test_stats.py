@@ -48,6 +48,8 @@ def test_detectable_difference_has_the_requested_power():
         assert power == pytest.approx(0.8, abs=1e-3)
     assert detectable_difference(sd, 16) < detectable_difference(sd, 8)
     assert math.isnan(detectable_difference(sd, 1))
+    # statsmodels' root finder can answer the negative root of the two-sided power: the difference is |d|
+    assert detectable_difference(1185.0859521146167, 144, alpha=0.05 / 7) == pytest.approx(496.398, abs=1e-3)
 
 
 def test_runs_needed_is_the_fewest_runs_whose_detectable_difference_reaches_it():
@@ -57,6 +59,8 @@ def test_runs_needed_is_the_fewest_runs_whose_detectable_difference_reaches_it()
         (356.0, 200.0, 0.05 / 7),
         (82.0, 100.0, 0.05),
         (610.0, 45.0, 0.05),
+        (1185.0859521146167, 478.83484633301686, 0.05 / 7),  # at n = 144 statsmodels' root was negative
+        (547.7508509027962, 2967.9625649952177, 0.05 / 7),  # the t test's power is NaN at n = 5 (effect 5.4)
     ):
         n = runs_needed(sd, difference, alpha=alpha)
         assert detectable_difference(sd, n, alpha=alpha) <= difference

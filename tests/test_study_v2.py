@@ -31,7 +31,11 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
         "REPORT": str(tmp_path / "report"),
         "TRAIN_OVERRIDES": "train.total_frames=300 train.init_random_frames=150 train.eval_every=0 "
         "train.eval_episodes=1 train.checkpoint_every=300 optim.batch_size=16 env.max_episode_steps=30",
-        "EVAL_OVERRIDES": "grid.masses=[0.5,1.0] grid.frictions=[1.0] grid.episodes=2 grid.workers=1",
+        # each grid job in its multirun's own process, not a joblib worker that imports torch again, and no
+        # sweep figures: the launcher and the figures have their own tests (test_evaluation.py); here the
+        # script's logic (judges, groups, resume, record, report) is checked
+        "EVAL_OVERRIDES": "grid.masses=[0.5,1.0] grid.frictions=[1.0] grid.episodes=2 grid.workers=1 "
+        "hydra/launcher=basic hydra.callbacks.summary.plots=false",
     }
 
     def bash(*args):

@@ -4,7 +4,8 @@ SciPy gives the intervals and the permutation test, statsmodels Holm's step-down
 and the t test's power, and rliable (Agarwal et al., NeurIPS 2021) the aggregates over runs ×
 tasks: the interquartile mean with stratified-bootstrap intervals and performance profiles.
 statsmodels and rliable come with the ``stats`` extra (``pip install -e ".[stats]"``) and are
-imported where used.
+imported where used; so is SciPy, whose import would add about a second to every ``run.py``
+process (training and grid jobs import this module for :func:`mean_ci`).
 
 The bottom layer of :mod:`torchrl_robust.evaluation` with :mod:`~.sweep`: plain numbers
 in, plain numbers out, nothing else of the package imported.
@@ -18,7 +19,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from scipy import stats as sps
 
 __all__ = [
     "aggregate_intervals",
@@ -45,6 +45,12 @@ def _require(module: str):
         raise ImportError(f"{module} is needed here: {_STATS_EXTRA} (the stats extra).") from err
 
 
+def _sps():
+    from scipy import stats  # here, not at the top: see the module docstring
+
+    return stats
+
+
 def t_quantile_975(df: int) -> float:
     """The 0.975 quantile of Student's t with ``df`` degrees of freedom (NaN below 1).
 
@@ -54,7 +60,7 @@ def t_quantile_975(df: int) -> float:
     """
     if df < 1:
         return math.nan
-    return float(sps.t.ppf(0.975, df))
+    return float(_sps().t.ppf(0.975, df))
 
 
 def mean_ci(values: Sequence[float]) -> dict[str, float]:
@@ -125,10 +131,12 @@ def compare_across_seeds(
         return {"difference": difference, "ci_low": nan, "ci_high": nan, "p_permutation": nan, "min_p": nan,
                 "n_first": n, "n_second": m, "significant": None, "exact": False}  # fmt: skip
     rng = np.random.default_rng(seed)
-    interval = sps.bootstrap(
-        (a, b), _difference_of_means, n_resamples=num_resamples, method="percentile", rng=rng
-    ).confidence_interval
-    test = sps.permutation_test(
+    interval = (
+        _sps()
+        .bootstrap((a, b), _difference_of_means, n_resamples=num_resamples, method="percentile", rng=rng)
+        .confidence_interval
+    )
+    test = _sps().permutation_test(
         (a, b), _distance_of_means, alternative="greater", n_resamples=max_permutations, rng=rng
     )
     exact = math.comb(n + m, n) <= max_permutations
@@ -186,8 +194,9 @@ def detectable_difference(
         return math.nan
     power_ = _require("statsmodels.stats.power")
     d = power_.TTestIndPower().solve_power(effect_size=None, nobs1=n, alpha=alpha, power=power, ratio=m / n)
-    # statsmodels answers a 1-element array, not a scalar, when its fallback root finder ran (large n)
-    return float(np.squeeze(d)) * float(sd)
+    # statsmodels answers a 1-element array, not a scalar, when its fallback root finder ran (large n); and
+    # its root finder can land on the negative root of the two-sided power, -d: the difference is |d|·sd
+    return abs(float(np.squeeze(d))) * float(sd)
 
 
 def permutation_min_runs(alpha: float = 0.05) -> int:
@@ -234,17 +243,32 @@ def runs_needed(sd: float, difference: float, *, alpha: float = 0.05, power: flo
     if not (difference > 0 and math.isfinite(difference)):
         raise ValueError(f"difference must be a positive finite return difference, got {difference}")
 
-    # The fewest n whose detectable difference reaches it, by bisection on detectable_difference (it falls
-    # as n grows): statsmodels' own solve for nobs1 returns NaN for effects too large for its root finder.
-    def detects(n: int) -> bool:
-        return detectable_difference(sd, n, alpha=alpha, power=power) <= difference
+    # The fewest n whose detectable difference reaches it (it falls as n grows); statsmodels' own solve
+    # for nobs1 returns NaN for effects too large for its root finder. The bisection over n asks the t
+    # test's power at effect size difference / sd instead of detectable_difference's root solve (one
+    # evaluation instead of ~40: the report calls this hundreds of times). The two criteria are the same
+    # up to the root finder's tolerance, and the power is NaN where the effect is so large that it is ~1;
+    # so the answer is then settled on detectable_difference itself, a step or two around the estimate.
+    ttest = _require("statsmodels.stats.power").TTestIndPower()
+    effect = difference / sd
 
-    low, high = 1, 2  # detects(low) is False by convention (a t test needs two runs a side)
-    while not detects(high):
+    def powerful(n: int) -> bool:
+        p = float(ttest.power(effect_size=effect, nobs1=n, alpha=alpha, ratio=1.0))
+        return n >= 2 and (p != p or p >= power)
+
+    def detects(n: int) -> bool:
+        return n >= 2 and detectable_difference(sd, n, alpha=alpha, power=power) <= difference
+
+    low, high = 1, 2  # neither criterion holds at low (a t test needs two runs a side)
+    while not powerful(high):
         low, high = high, high * 2
     while high - low > 1:
         mid = (low + high) // 2
-        low, high = (low, mid) if detects(mid) else (mid, high)
+        low, high = (low, mid) if powerful(mid) else (mid, high)
+    while not detects(high):
+        high += 1
+    while detects(high - 1):
+        high -= 1
     return high
 
 
@@ -293,9 +317,17 @@ def effect_size(
     with warnings.catch_warnings():
         # a resample without spread on a side gives g = ±inf (a warning each): an infinite end is NaN
         warnings.filterwarnings("ignore", category=RuntimeWarning)
-        interval = sps.bootstrap(
-            (a, b), _hedges_g, n_resamples=num_resamples, method="percentile", rng=np.random.default_rng(seed)
-        ).confidence_interval
+        interval = (
+            _sps()
+            .bootstrap(
+                (a, b),
+                _hedges_g,
+                n_resamples=num_resamples,
+                method="percentile",
+                rng=np.random.default_rng(seed),
+            )
+            .confidence_interval
+        )
     low, high = (float(v) if math.isfinite(v) else nan for v in (interval.low, interval.high))
     return {"g": g, "g_ci_low": low, "g_ci_high": high, "pooled_sd": pooled}
 

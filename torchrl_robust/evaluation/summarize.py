@@ -45,8 +45,17 @@ class SummaryCallback(Callback):
     After every job (in the job's process) it records the job's status in
     ``job_status.json`` and rewrites the summary without plots, so a sweep whose
     multirun aborts on a failed job still has a summary listing it as failed; at
-    the end of the multirun it rewrites the summary with plots.
+    the end of the multirun it rewrites the summary with plots, unless ``plots`` is false
+    (``hydra.callbacks.summary.plots=false``: the tables only, e.g. for a sweep whose figures
+    nobody reads, or without the ``plots`` extra; ``python -m torchrl_robust.evaluation``
+    draws them later).
+
+    Args:
+        plots: draw the PNG plots when the multirun ends (default ``True``).
     """
+
+    def __init__(self, plots: bool = True) -> None:
+        self.plots = plots
 
     def on_job_end(self, config, job_return, **kwargs) -> None:
         """Records the job's status and refreshes the summary (multirun jobs only)."""
@@ -68,7 +77,7 @@ class SummaryCallback(Callback):
 
     def on_multirun_end(self, config, **kwargs) -> None:
         """Gathers every job folder of the sweep (failed jobs included)."""
-        payload = summarize_sweep(Path(config.hydra.sweep.dir))
+        payload = summarize_sweep(Path(config.hydra.sweep.dir), plots=self.plots)
         print(
             f"[torchrl_robust] summary of {payload['jobs']} jobs ({len(payload['failed_jobs'])} failed): "
             f"{Path(config.hydra.sweep.dir) / 'summary.csv'}"
