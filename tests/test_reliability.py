@@ -125,7 +125,9 @@ def test_kill_anywhere_soak_ends_complete_with_exact_metric_rows(tmp_path):
     Children are forked from this process, which has imported torch already, so a restart costs a
     fraction of a second and the kills land all over the run, not in interpreter start-up.
     """
-    overrides = _tiny_hopper(frames=6000, checkpoint_every=250)
+    # 20 checkpoint windows in 2,000 frames: the kills land in writes as often as in learning, and
+    # the reference and the final attempt stay short (6,000 frames at 250 took four times as long)
+    overrides = _tiny_hopper(frames=2000, checkpoint_every=100)
     reference, soaked = tmp_path / "reference", tmp_path / "soaked"
     train(compose_config(overrides), reference)
     ctx = mp.get_context("fork")
@@ -144,10 +146,35 @@ def test_kill_anywhere_soak_ends_complete_with_exact_metric_rows(tmp_path):
             break
     assert kills >= 20, f"only {kills} kills landed before the run finished"
     result = train(compose_config(overrides), soaked)  # the last, uninterrupted attempt
-    assert result["status"] == "complete" and result["frames"] == 6000
+    assert result["status"] == "complete" and result["frames"] == 2000
     rows = _rows(soaked)
     assert not [k for k, n in Counter(rows).items() if n > 1]  # no duplicated (step, key)
     assert set(rows) == set(_rows(reference))  # the same rows as a run never killed
+
+
+def test_a_metrics_file_cut_by_a_kill_resumes_and_is_never_misread(tmp_path):
+    """The soak's finding: a kill between creating metrics.csv and writing its header left it empty.
+
+    Every later attempt then died on it (an IndexError) and the run could never finish; a
+    torn last row could be read back as a number with lost digits.
+    """
+    from torchrl_robust.trainers.metrics import MetricsLogger
+
+    path = tmp_path / "metrics.csv"
+    for cut, resume_step in (("", 0), ("", 500), ("st", 0)):
+        path.write_text(cut)
+        logger = MetricsLogger(tmp_path, resume_step=resume_step)
+        logger.log(10, {"train/loss_value": 1.5})
+        logger.close()
+        assert _rows(tmp_path) == [(10, "train/loss_value")]
+    path.write_text(
+        "step,key,value\r\n250,eval/return,12.5\r\n500,eval/return,13\r\n500,train/loss_value,0.1"
+    )
+    MetricsLogger(tmp_path, resume_step=500).close()  # the last row lost its line end (0.125?): dropped
+    assert _rows(tmp_path) == [(250, "eval/return"), (500, "eval/return")]
+    path.write_text("step,key,value\r\n250,eval/return,12.5\r\n500,eval/ret\r\n")
+    MetricsLogger(tmp_path, resume_step=500).close()
+    assert _rows(tmp_path) == [(250, "eval/return")]
 
 
 def _checkpoint_names(run_dir: Path) -> list[str]:

@@ -13,9 +13,12 @@ import pytest
 from conftest import tiny_run
 
 ROOT = Path(__file__).resolve().parents[1]
+# plumbing, not learning: two evaluations, two checkpoints and four log rows a run are what the tests read
+FRAMES, RANDOM = 1000, 250
+LEARNING = FRAMES - RANDOM  # gradient steps at utd 1
 TINY = tiny_run(
-    frames=2000, random_frames=500, eval_every=1000, eval_episodes=2, cells=(32, 32), batch=64,
-    checkpoint_every=1000, log_every=500,
+    frames=FRAMES, random_frames=RANDOM, eval_every=500, eval_episodes=2, cells=(32, 32), batch=64,
+    checkpoint_every=500, log_every=250,
 )  # fmt: skip
 # every test here trains through run.py in a subprocess (CI runs them; -m "not slow" skips them)
 pytestmark = pytest.mark.slow
@@ -85,7 +88,7 @@ def runs(tmp_path_factory):
 def test_run_writes_results_and_metrics(runs, name):
     run_dir = runs[name]
     result = json.loads((run_dir / "result.json").read_text())
-    assert result["status"] == "complete" and result["frames"] == 2000
+    assert result["status"] == "complete" and result["frames"] == FRAMES
     assert result["env"] == "Hopper-v4"
     assert result["sec_per_1k_steps"] > 0
     assert (
@@ -109,19 +112,19 @@ def test_run_writes_results_and_metrics(runs, name):
         assert key in keys, key
     if name.startswith("ar"):
         assert "train/loss_adversary" in keys
-    # 1500 learning frames at utd 1 -> 1500 gradient steps
-    assert result["updates"]["critic"] == 1500
+    # 750 learning frames at utd 1 -> 750 gradient steps
+    assert result["updates"]["critic"] == LEARNING
 
 
 def test_ar_update_counts_match_k(runs):
     alt = json.loads((runs["ar_alternate_k3"] / "result.json").read_text())["updates"]
     extra = json.loads((runs["ar_extra_k3"] / "result.json").read_text())["updates"]
-    # alternate: one player per step, adversary at step % 4 == 0
-    assert alt["adversary"] == 375 and alt["actor"] == 1125
-    # extra: protagonist every step, adversary every 3rd on top
-    assert extra["actor"] == 1500 and extra["adversary"] == 500
+    # alternate: one player per step, adversary at step % 4 == 0 (steps 0, 4, ..., 748)
+    assert alt["adversary"] == 188 and alt["actor"] == LEARNING - 188
+    # extra: protagonist every step, adversary every 3rd on top (steps 0, 3, ..., 747)
+    assert extra["actor"] == LEARNING and extra["adversary"] == 250
     ear = json.loads((runs["ear"] / "result.json").read_text())["updates"]
-    assert ear == {"critic": 1500, "actor": 1500, "adversary": 0}
+    assert ear == {"critic": LEARNING, "actor": LEARNING, "adversary": 0}
 
 
 def test_same_seed_same_metrics(runs, tmp_path):
@@ -158,7 +161,7 @@ def _start(run_dir, *overrides):
 
 def test_sigkill_then_resume(tmp_path):
     run_dir = tmp_path / "killed"
-    overrides = ["algo=ear_ddpg", "train.total_frames=3000", "train.checkpoint_every=1000"]
+    overrides = ["algo=ear_ddpg", "train.total_frames=1500", "train.checkpoint_every=500"]
     proc = _start(run_dir, *overrides)
     _wait_for_checkpoint(run_dir, proc)
     proc.send_signal(signal.SIGKILL)
@@ -167,12 +170,12 @@ def test_sigkill_then_resume(tmp_path):
     assert not (run_dir / "result.json").exists()
     run_py(run_dir, *overrides)
     result = json.loads((run_dir / "result.json").read_text())
-    assert result["frames"] == 3000 and result["status"] == "complete"
+    assert result["frames"] == 1500 and result["status"] == "complete"
     resumed = result["resumed"]
     assert resumed is not None and resumed["checkpoint"] == checkpoint
-    assert resumed["frame"] >= 1000 and resumed["buffer_size"] == resumed["frame"]
-    assert resumed["updates"] == resumed["frame"] - 500  # learning started after 500 random frames
-    assert result["updates"]["critic"] == 2500  # counters continued, not restarted
+    assert resumed["frame"] >= 500 and resumed["buffer_size"] == resumed["frame"]
+    assert resumed["updates"] == resumed["frame"] - RANDOM  # learning started after the random frames
+    assert result["updates"]["critic"] == 1500 - RANDOM  # counters continued, not restarted
     steps = [s for s, k, _ in metrics(run_dir) if k == "train/updates"]
     assert steps == sorted(steps) and len(steps) == len(set(steps))  # no duplicated rows after resume
 

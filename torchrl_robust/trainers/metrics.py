@@ -28,6 +28,20 @@ def wandb_grouping(cfg) -> dict[str, Any]:
     return {"group": f"{cfg.algo.name}-{cfg.env.name}-a{cfg.alpha}", "tags": tags}
 
 
+_HEADER = ["step", "key", "value"]
+
+
+def _whole_row(row: list[str]) -> bool:
+    """Whether a metrics.csv row is complete: an integer step, a key and a number."""
+    if len(row) != 3 or not row[0].isdigit() or not row[1]:
+        return False
+    try:
+        float(row[2])
+    except ValueError:
+        return False
+    return True
+
+
 class MetricsLogger:
     """Writes one row per ``log(step, metrics)``: ``metrics.csv`` (long format) and wandb.
 
@@ -77,11 +91,12 @@ class MetricsLogger:
             return
         if resume_step is not None and self.path.exists():
             self._truncate(resume_step)
-        new = not self.path.exists()
+        if not self.path.exists():
+            # the header lands whole or not at all: a kill between creating the file and writing its
+            # first line left an empty metrics.csv, which no resume could read
+            self._rewrite([_HEADER])
         self._file = open(self.path, "a", newline="")
         self._writer = csv.writer(self._file)
-        if new:
-            self._writer.writerow(["step", "key", "value"])
         if backend == "wandb":
             import wandb
 
@@ -115,12 +130,25 @@ class MetricsLogger:
         return path.read_text().strip()
 
     def _truncate(self, step: int) -> None:
-        with open(self.path, newline="") as f:
-            rows = list(csv.reader(f))
-        kept = [rows[0]] + [r for r in rows[1:] if int(r[0]) <= step]
+        """Keeps the rows up to ``step`` (the checkpoint a resume starts from), whole rows only.
+
+        A kill can leave the file empty, or its last row torn mid-write (``250,train/lo``,
+        or ``250,train/loss_value,0.1`` of ``0.125``): such a row is dropped (a row is whole
+        when its line ended), never read as a header or a number.
+        """
+        text = self.path.read_text()
+        lines = text.splitlines(keepends=True)
+        if lines and not lines[-1].endswith("\n"):
+            lines.pop()  # torn mid-write: even a whole-looking number may have lost digits
+        rows = list(csv.reader(lines))
+        if rows and rows[0] == _HEADER:
+            rows = rows[1:]
+        self._rewrite([_HEADER, *(r for r in rows if _whole_row(r) and int(r[0]) <= step)])
+
+    def _rewrite(self, rows: list[list[str]]) -> None:
         tmp = self.path.with_suffix(".tmp")
         with open(tmp, "w", newline="") as f:
-            csv.writer(f).writerows(kept)
+            csv.writer(f).writerows(rows)
         os.replace(tmp, self.path)
 
     def log(self, step: int, metrics: dict[str, float]) -> None:
