@@ -125,8 +125,9 @@ def test_kill_anywhere_soak_ends_complete_with_exact_metric_rows(tmp_path):
     Children are forked from this process, which has imported torch already, so a restart costs a
     fraction of a second and the kills land all over the run, not in interpreter start-up.
     """
-    # 20 checkpoint windows in 2,000 frames: the kills land in writes as often as in learning, and
-    # the reference and the final attempt stay short (6,000 frames at 250 took four times as long)
+    # A child takes about a second to start, so the 20 kills land in the run's first few hundred
+    # frames: with a checkpoint every 100 they span several checkpoint writes and resumes (every
+    # 250 of 6,000 frames, they rarely got past the first, and the test took 2.5 times as long)
     overrides = _tiny_hopper(frames=2000, checkpoint_every=100)
     reference, soaked = tmp_path / "reference", tmp_path / "soaked"
     train(compose_config(overrides), reference)
