@@ -10,6 +10,19 @@ from torchrl.modules import MLP, Actor, ValueOperator
 
 torch.set_num_threads(1)
 
+# The files that take longest, longest first (pytest --durations on 2 workers, summed per file):
+# `--dist loadfile` hands files to the workers in collection order, so starting these first keeps
+# one worker from being left alone with a long file at the end. The rest keep their order.
+LONGEST_FIRST = (
+    "test_study_v2.py", "test_train_cli.py", "test_report.py", "test_evaluation.py", "test_reliability.py",
+    "test_docs.py", "test_seed_stack.py",
+)  # fmt: skip
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # a stable sort
+
 
 def random_box(n: int, generator: torch.Generator) -> Bounded:
     """A random asymmetric box: low in [-2, 0.5), width in [0.2, 2.2)."""
