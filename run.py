@@ -18,8 +18,6 @@ from omegaconf import DictConfig
 
 from torchrl_robust.app import UsageError, check_command_line, describe, exit_on_usage_error, validated
 from torchrl_robust.config import register_configs
-from torchrl_robust.evaluation.job import run_grid_job
-from torchrl_robust.trainers import train, train_seeds
 
 register_configs()
 log = logging.getLogger("torchrl_robust")
@@ -34,6 +32,10 @@ def main(cfg: DictConfig) -> dict:
         config = validated(cfg, run_dir)
     except UsageError as err:
         exit_on_usage_error(err)
+    # torch, TorchRL and the trainer only now: a bad command line or --help answers without them
+    from torchrl_robust.evaluation.job import run_grid_job
+    from torchrl_robust.trainers import train, train_seeds
+
     if config.checkpoint:
         payload = run_grid_job(config, run_dir)
         runs, reused, seconds = len(payload["runs"]), payload["reused_runs"], payload["evaluated_s"]

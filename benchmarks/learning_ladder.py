@@ -37,7 +37,7 @@ os.environ.setdefault("RL_WARNINGS", "False")
 
 import numpy as np
 import torch
-from reference_parity import ENV, SETTINGS, _ci, _machine, _project_curve, gait
+from reference_parity import ENV, SETTINGS, _ci, _machine, _project_curve, gait, require_complete
 
 # (name, what this rung changes, the overrides it adds to the rung before it)
 RUNGS: list[tuple[str, str, list[str]]] = [
@@ -92,6 +92,8 @@ def _job(rung: str, seeds: tuple[int, ...], frames: int, out: str) -> str:
         results = dict(zip(seeds, train_seeds(compose_config(overrides), job_dir), strict=True))
         run_dirs = {s: seed_run_dir(job_dir, s) for s in seeds}
     wall = time.time() - started
+    for s in seeds:
+        require_complete(results[s], run_dirs[s])
     lines = []
     for s in seeds:
         payload = {

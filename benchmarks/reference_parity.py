@@ -205,6 +205,19 @@ def train_sb3(algo: str, seed: int, frames: int) -> dict:
 # ------------------------------------------------------------------------------------------ project
 
 
+def require_complete(result: dict, run_dir: Path) -> None:
+    """Refuses a run that stopped early: a SIGTERM makes ``train`` return ``interrupted``, not raise.
+
+    Without this, a job stopped on purpose (or by the machine going away) would leave a JSON whose
+    curve ends where it stopped, and ``train`` would then skip it as finished.
+    """
+    if result["status"] != "complete":
+        raise RuntimeError(
+            f"{run_dir} stopped at {result['frames']} frames ({result['status']}): no JSON written; "
+            "train again to resume it from its last checkpoint."
+        )
+
+
 def train_project(algo: str, seed: int, frames: int, workdir: Path) -> dict:
     """The project's real trainer (``run.py``'s ``train``) at ``SETTINGS``; its own evaluations."""
     from torchrl_robust.config import compose_config
@@ -213,6 +226,7 @@ def train_project(algo: str, seed: int, frames: int, workdir: Path) -> dict:
     run_dir = workdir / f"project-{algo}-seed{seed}"
     started = time.perf_counter()
     result = train(compose_config(project_overrides(algo, seed, frames)), run_dir)
+    require_complete(result, run_dir)
     wall = time.perf_counter() - started
     curve = _project_curve(run_dir / "metrics.csv")
     import torchrl

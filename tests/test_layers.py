@@ -18,7 +18,7 @@ LAYERS = [
     ("trainers",),
     ("algorithms",),
     ("config", "objectives", "envs"),
-    ("modules", "_specs"),
+    ("modules", "_specs", "_checks", "_lazy"),
 ]
 
 
@@ -102,4 +102,19 @@ def test_no_import_circles_between_modules():
 @pytest.mark.parametrize("module", ["torchrl_robust.config"])
 def test_config_imports_only_the_mixing_check(module):
     # and, inside the env probe only, the construction that drops MuJoCo's settotalmass notice
-    assert _imports()[module] <= {"torchrl_robust.modules.mixing", "torchrl_robust.envs.quiet"}
+    assert _imports()[module] <= {"torchrl_robust._checks", "torchrl_robust.envs.quiet"}
+
+
+def test_a_bad_command_line_is_answered_without_importing_torch():
+    """run.py validates before it imports the trainer: an error or --help costs no torch import."""
+    import subprocess
+    import sys
+
+    root = PACKAGE.parent
+    probe = (
+        "import runpy, sys; sys.argv = ['run.py', 'alpha=1.5']\n"
+        "try:\n    runpy.run_path('run.py', run_name='__main__')\n"
+        "except SystemExit as e:\n    print('exit', e.code, 'torch' in sys.modules)"
+    )
+    proc = subprocess.run([sys.executable, "-c", probe], cwd=root, capture_output=True, text=True, timeout=99)
+    assert "alpha=1.5 is outside [0, 1]" in proc.stderr and proc.stdout.split()[-3:] == ["exit", "2", "False"]

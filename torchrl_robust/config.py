@@ -868,7 +868,7 @@ def validate_config(cfg: Config) -> None:
     """
     import gymnasium as gym
 
-    from torchrl_robust.modules.mixing import check_alpha
+    from torchrl_robust._checks import check_alpha
 
     check_alpha(cfg.alpha, "alpha")
     # the other choices are Enums: OmegaConf has rejected a bad one at compose time

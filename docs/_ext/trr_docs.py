@@ -374,7 +374,9 @@ def _defining_modules(module_name: str, name: str) -> list[str]:
         targets = node.targets if isinstance(node, ast.Assign) else [getattr(node, "target", None)]
         if any(isinstance(t, ast.Name) and t.id == name for t in targets):
             return [module_name]
-    for node in tree.body:
+    # a lazy package (torchrl_robust._lazy) names its imports for type checkers in `if TYPE_CHECKING:`
+    nodes_ = [*tree.body, *(n for node in tree.body if isinstance(node, ast.If) for n in node.body)]
+    for node in nodes_:
         if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith(PACKAGE):
             if any((alias.asname or alias.name) == name for alias in node.names):
                 return _defining_modules(node.module, name)

@@ -13,18 +13,43 @@ Layers, each importing only those below it (``tests/test_evaluation.py`` checks)
    :mod:`.report` (``python -m torchrl_robust.evaluation.report``).
 """
 
-from torchrl_robust.evaluation.grid import (
-    PERTURBATION_KINDS,
-    Cell,
-    evaluate_grid,
-    load_run,
-    parse_perturbation,
-)
-from torchrl_robust.evaluation.job import find_runs, run_grid_job
-from torchrl_robust.evaluation.stats import compare_across_seeds, mean_ci
-from torchrl_robust.evaluation.summarize import SummaryCallback, summarize_sweep
-from torchrl_robust.evaluation.summary import algo_label, collect_rows, write_summary
-from torchrl_robust.evaluation.sweep import job_dirs
+from typing import TYPE_CHECKING
+
+from torchrl_robust._lazy import lazy_exports
+
+# imported on first use (torchrl_robust._lazy): the sweep summary callback, which Hydra builds for
+# every run.py command, then costs no torch import; nor does ``python -m ...report`` import a module twice
+_EXPORTS = {
+    **dict.fromkeys(
+        ["PERTURBATION_KINDS", "Cell", "evaluate_grid", "load_run", "parse_perturbation"], f"{__name__}.grid"
+    ),
+    **dict.fromkeys(["find_runs", "run_grid_job"], f"{__name__}.job"),
+    **dict.fromkeys(["compare_across_seeds", "mean_ci"], f"{__name__}.stats"),
+    **dict.fromkeys(["SummaryCallback", "summarize_sweep"], f"{__name__}.summarize"),
+    **dict.fromkeys(["algo_label", "collect_rows", "write_summary"], f"{__name__}.summary"),
+    "job_dirs": f"{__name__}.sweep",
+    "compare_paired": f"{__name__}.analysis",
+    "write_report": f"{__name__}.report",
+    "record_sweep": f"{__name__}.record",
+}
+__getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)
+
+if TYPE_CHECKING:
+    from torchrl_robust.evaluation.analysis import compare_paired
+    from torchrl_robust.evaluation.grid import (
+        PERTURBATION_KINDS,
+        Cell,
+        evaluate_grid,
+        load_run,
+        parse_perturbation,
+    )
+    from torchrl_robust.evaluation.job import find_runs, run_grid_job
+    from torchrl_robust.evaluation.record import record_sweep
+    from torchrl_robust.evaluation.report import write_report
+    from torchrl_robust.evaluation.stats import compare_across_seeds, mean_ci
+    from torchrl_robust.evaluation.summarize import SummaryCallback, summarize_sweep
+    from torchrl_robust.evaluation.summary import algo_label, collect_rows, write_summary
+    from torchrl_robust.evaluation.sweep import job_dirs
 
 __all__ = [
     "PERTURBATION_KINDS",
@@ -46,19 +71,3 @@ __all__ = [
     "write_report",
     "write_summary",
 ]
-
-# lazy, so that ``python -m torchrl_robust.evaluation.report`` (or ``.record``) does not import the
-# module twice
-_LAZY = {
-    "compare_paired": "analysis",
-    "write_report": "report",
-    "record_sweep": "record",
-}
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -20,7 +20,6 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from torchrl_robust.algorithms import label_of
 from torchrl_robust.evaluation.stats import mean_ci
 from torchrl_robust.evaluation.sweep import (
     RUN_CHECKS,
@@ -73,6 +72,10 @@ def algo_label(algo: str, update_ratio: int | None = None, schedule: str | None 
     Asks the algorithm object (:func:`torchrl_robust.algorithms.label_of`); the default
     schedule (``extra``) is left out, ``alternate`` is named, so the two are never pooled.
     """
+    # here, not at the top: the sweep summary callback (built by Hydra for every run.py command) imports
+    # this module, and the algorithms import torch
+    from torchrl_robust.algorithms import label_of
+
     return label_of({"algo": algo, "update_ratio": update_ratio, "schedule": schedule})
 
 

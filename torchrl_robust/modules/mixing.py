@@ -2,45 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from numbers import Real
 
 import torch
 
+from torchrl_robust._checks import check_alpha  # torch-free, so the config can call it
+
 __all__ = ["check_alpha", "mix_actions"]
-
-
-def check_alpha(alpha: float | torch.Tensor, name: str = "alpha") -> float | torch.Tensor:
-    """Validates a mixing coefficient and returns it unchanged.
-
-    Args:
-        alpha: the mixing coefficient, a Python number or a 0-dim tensor.
-        name: the argument name quoted in the error message.
-
-    Raises:
-        ValueError: if ``alpha`` is not a finite number in ``[0, 1]``.
-
-    Examples:
-        >>> check_alpha(0.1)
-        0.1
-        >>> check_alpha(1.5)
-        Traceback (most recent call last):
-            ...
-        ValueError: alpha=1.5 is outside [0, 1]: ...
-    """
-    if isinstance(alpha, torch.Tensor) and alpha.numel() == 1:
-        value = float(alpha)
-    elif isinstance(alpha, Real) and not isinstance(alpha, bool):
-        value = float(alpha)
-    else:
-        value = None
-    if value is None or math.isnan(value) or not 0.0 <= value <= 1.0:
-        raise ValueError(
-            f"{name}={alpha!r} is outside [0, 1]: the NR-MDP executes (1-{name})·action + "
-            f"{name}·adversary_action, so pass a number between 0 (no adversary) and 1 "
-            "(the adversary acts alone)."
-        )
-    return alpha
 
 
 def mix_actions(
