@@ -131,12 +131,17 @@ def summarise(runs: list[dict]) -> list[dict]:
         last = [next(c for c in r["curve"] if c["frames"] == mark) for r in rs]
         mean, lo, hi = _ci(np.array([c["return"] for c in last]))
         q = [c["q_bias_ratio"] for c in last if c.get("q_bias_ratio") is not None]
+        # one evaluation is noisy (a standing policy can fall once): the last five marks up to `mark` too
+        tails = [[c for c in r["curve"] if c["frames"] <= mark][-5:] for r in rs]
         rows.append({
             "rung": name, "change": change, "frames": mark, "seeds": [r["seed"] for r in rs],
             "returns": [c["return"] for c in last], "mean": mean, "ci": [lo, hi],
             "gaits": [gait(c) for c in last], "hops": sum(gait(c) == "hops" for c in last),
             "q_bias_ratios": q, "q_bias_ratio_median": float(np.median(q)) if q else float("nan"),
             "wall_min": [r["wall_s"] / 60 for r in rs],
+            "last5_mean": [float(np.mean([c["return"] for c in t])) for t in tails],
+            "last5_gaits": [[gait(c) for c in t] for t in tails],
+            "q_bias_ratio_last5_median": [float(np.median([c["q_bias_ratio"] for c in t])) for t in tails],
         })  # fmt: skip
     return rows
 
@@ -146,10 +151,13 @@ def markdown(rows: list[dict], command: str) -> str:
         "Hopper-v4, the project's DDPG (α = 0), from `run.py`'s defaults towards the field's settings, one "
         "change a rung, each rung keeping the ones above (`benchmarks/learning_ladder.py`). Deterministic "
         "return of 10 episodes per run at the rung's last common mark: mean [95% t interval] and per seed; "
-        "gait per seed (hops: episodes over 500 steps at over 2 a step); median Q/MC of the first critic.",
+        "gait per seed (hops: episodes over 500 steps at over 2 a step); median Q/MC of the first critic. "
+        "The last column reads the five evaluations up to that mark (h hops, s stands, f falls), since one "
+        "evaluation of a standing policy can catch it falling.",
         "",
-        "| rung | change | frames | return | per seed | gaits | Q/MC |",
-        "|---|---|---|---|---|---|---|",
+        "| rung | change | frames | return | per seed | gaits | Q/MC "
+        "| last 5 marks per seed: mean return, gaits, median Q/MC |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lo, hi = r["ci"]
@@ -159,6 +167,10 @@ def markdown(rows: list[dict], command: str) -> str:
             r["rung"], r["change"], f"{r['frames'] // 1000}k", f"{r['mean']:,.0f}{band} (n = {n})",
             ", ".join(f"{v:,.0f}" for v in r["returns"]), f"{r['hops']} of {n} hop ({', '.join(r['gaits'])})",
             f"{r['q_bias_ratio_median']:.2f}",
+            "; ".join(
+                f"{m:,.0f}, {'/'.join(g[0] for g in gaits)}, {q:.1f}"
+                for m, gaits, q in zip(r["last5_mean"], r["last5_gaits"], r["q_bias_ratio_last5_median"])
+            ),
         ]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     walls = "; ".join(f"{r['rung']} {', '.join(f'{w:.0f}' for w in r['wall_min'])}" for r in rows)
