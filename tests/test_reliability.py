@@ -264,3 +264,15 @@ def test_a_seed_stacked_job_killed_in_any_checkpoint_window_resumes_and_finishes
         results = train_seeds(cfg, job)
     assert [r["final_eval_return"] for r in results] == [r["final_eval_return"] for r in reference]
     assert json.loads((job / "seed-1" / "result.json").read_text())["status"] == "complete"
+
+
+def test_the_benchmarks_record_no_run_that_stopped_early(tmp_path):
+    """A SIGTERM makes train return `interrupted`: the benchmarks' jobs must not write its curve as done."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from reference_parity import require_complete
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    with pytest.raises(RuntimeError, match=r"stopped at 59600 frames \(interrupted\): no JSON written"):
+        require_complete({"status": "interrupted", "frames": 59600}, tmp_path)
+    require_complete({"status": "complete", "frames": 200000}, tmp_path)  # a finished run passes
