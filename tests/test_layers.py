@@ -118,3 +118,11 @@ def test_a_bad_command_line_is_answered_without_importing_torch():
     )
     proc = subprocess.run([sys.executable, "-c", probe], cwd=root, capture_output=True, text=True, timeout=99)
     assert "alpha=1.5 is outside [0, 1]" in proc.stderr and proc.stdout.split()[-3:] == ["exit", "2", "False"]
+
+
+def test_a_lazy_package_cannot_list_a_name_it_does_not_export():
+    from torchrl_robust._lazy import lazy_exports
+
+    namespace = {"__name__": "pkg", "__all__": ["Known", "Forgotten"]}
+    with pytest.raises(ImportError, match=r"pkg.__all__ names \['Forgotten'\]"):
+        lazy_exports(namespace, {"Known": "pkg.known"})

@@ -119,10 +119,11 @@ def test_run_writes_results_and_metrics(runs, name):
 def test_ar_update_counts_match_k(runs):
     alt = json.loads((runs["ar_alternate_k3"] / "result.json").read_text())["updates"]
     extra = json.loads((runs["ar_extra_k3"] / "result.json").read_text())["updates"]
-    # alternate: one player per step, adversary at step % 4 == 0 (steps 0, 4, ..., 748)
-    assert alt["adversary"] == 188 and alt["actor"] == LEARNING - 188
-    # extra: protagonist every step, adversary every 3rd on top (steps 0, 3, ..., 747)
-    assert extra["actor"] == LEARNING and extra["adversary"] == 250
+    # alternate: one player per step, adversary at step % 4 == 0 (188 of the 750 steps)
+    every_4th = len(range(0, LEARNING, 4))
+    assert alt["adversary"] == every_4th and alt["actor"] == LEARNING - every_4th
+    # extra: protagonist every step, adversary every 3rd on top (250)
+    assert extra["actor"] == LEARNING and extra["adversary"] == len(range(0, LEARNING, 3))
     ear = json.loads((runs["ear"] / "result.json").read_text())["updates"]
     assert ear == {"critic": LEARNING, "actor": LEARNING, "adversary": 0}
 

@@ -23,6 +23,23 @@ _EXPORTS = {
         "torchrl_robust.objectives",
     ),
 }  # fmt: skip
+__all__ = [
+    "SEARCH_STRATEGIES",
+    "ARDDPGAdversaryLoss",
+    "ARSACAdversaryLoss",
+    "ARTD3AdversaryLoss",
+    "ActionMixTransform",
+    "AlphaSchedule",
+    "LossCritic",
+    "MujocoPerturbation",
+    "RobustDDPGLoss",
+    "RobustSACLoss",
+    "RobustTD3Loss",
+    "VertexAdversaryModule",
+    "check_alpha",
+    "mix_actions",
+    "set_mujoco_scales",
+]
 __getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)
 
 if TYPE_CHECKING:  # what type checkers and IDEs see
@@ -43,21 +60,3 @@ if TYPE_CHECKING:  # what type checkers and IDEs see
         RobustSACLoss,
         RobustTD3Loss,
     )
-
-__all__ = [
-    "SEARCH_STRATEGIES",
-    "ARDDPGAdversaryLoss",
-    "ARSACAdversaryLoss",
-    "ARTD3AdversaryLoss",
-    "ActionMixTransform",
-    "AlphaSchedule",
-    "LossCritic",
-    "MujocoPerturbation",
-    "RobustDDPGLoss",
-    "RobustSACLoss",
-    "RobustTD3Loss",
-    "VertexAdversaryModule",
-    "check_alpha",
-    "mix_actions",
-    "set_mujoco_scales",
-]

@@ -21,7 +21,8 @@ def lazy_exports(
     """The ``__getattr__`` and ``__dir__`` of a package whose names live in its submodules.
 
     Args:
-        namespace: the package's ``globals()``; a name, once imported, is stored there.
+        namespace: the package's ``globals()``, with its ``__all__`` already assigned; a name,
+            once imported, is stored there.
         exports: public name -> the module it is defined in.
 
     Returns:
@@ -35,6 +36,10 @@ def lazy_exports(
         True
     """
     package = namespace["__name__"]
+    # the package's __all__ (assigned before this call) and its exports are one list: none can drift
+    unexported = sorted(set(namespace.get("__all__", ())) - set(exports) - set(namespace))
+    if unexported:
+        raise ImportError(f"{package}.__all__ names {unexported}, which no lazy export maps to a module")
 
     def __getattr__(name: str) -> Any:
         module = exports.get(name)

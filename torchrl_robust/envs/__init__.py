@@ -15,13 +15,6 @@ _EXPORTS = {
     ),
     "quiet_env_construction": "torchrl_robust.envs.quiet",
 }
-__getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)
-
-if TYPE_CHECKING:
-    from torchrl_robust.envs.action_mix import ActionMixTransform
-    from torchrl_robust.envs.mujoco_params import MujocoParams, MujocoPerturbation, set_mujoco_scales
-    from torchrl_robust.envs.quiet import quiet_env_construction
-
 __all__ = [
     "ActionMixTransform",
     "MujocoParams",
@@ -29,3 +22,9 @@ __all__ = [
     "quiet_env_construction",
     "set_mujoco_scales",
 ]
+__getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)
+
+if TYPE_CHECKING:
+    from torchrl_robust.envs.action_mix import ActionMixTransform
+    from torchrl_robust.envs.mujoco_params import MujocoParams, MujocoPerturbation, set_mujoco_scales
+    from torchrl_robust.envs.quiet import quiet_env_construction

@@ -32,25 +32,6 @@ _EXPORTS = {
     "write_report": f"{__name__}.report",
     "record_sweep": f"{__name__}.record",
 }
-__getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)
-
-if TYPE_CHECKING:
-    from torchrl_robust.evaluation.analysis import compare_paired
-    from torchrl_robust.evaluation.grid import (
-        PERTURBATION_KINDS,
-        Cell,
-        evaluate_grid,
-        load_run,
-        parse_perturbation,
-    )
-    from torchrl_robust.evaluation.job import find_runs, run_grid_job
-    from torchrl_robust.evaluation.record import record_sweep
-    from torchrl_robust.evaluation.report import write_report
-    from torchrl_robust.evaluation.stats import compare_across_seeds, mean_ci
-    from torchrl_robust.evaluation.summarize import SummaryCallback, summarize_sweep
-    from torchrl_robust.evaluation.summary import algo_label, collect_rows, write_summary
-    from torchrl_robust.evaluation.sweep import job_dirs
-
 __all__ = [
     "PERTURBATION_KINDS",
     "Cell",
@@ -71,3 +52,21 @@ __all__ = [
     "write_report",
     "write_summary",
 ]
+__getattr__, __dir__ = lazy_exports(globals(), _EXPORTS)
+
+if TYPE_CHECKING:
+    from torchrl_robust.evaluation.analysis import compare_paired
+    from torchrl_robust.evaluation.grid import (
+        PERTURBATION_KINDS,
+        Cell,
+        evaluate_grid,
+        load_run,
+        parse_perturbation,
+    )
+    from torchrl_robust.evaluation.job import find_runs, run_grid_job
+    from torchrl_robust.evaluation.record import record_sweep
+    from torchrl_robust.evaluation.report import write_report
+    from torchrl_robust.evaluation.stats import compare_across_seeds, mean_ci
+    from torchrl_robust.evaluation.summarize import SummaryCallback, summarize_sweep
+    from torchrl_robust.evaluation.summary import algo_label, collect_rows, write_summary
+    from torchrl_robust.evaluation.sweep import job_dirs

@@ -131,12 +131,11 @@ def compare_across_seeds(
         return {"difference": difference, "ci_low": nan, "ci_high": nan, "p_permutation": nan, "min_p": nan,
                 "n_first": n, "n_second": m, "significant": None, "exact": False}  # fmt: skip
     rng = np.random.default_rng(seed)
-    interval = (
-        _sps()
-        .bootstrap((a, b), _difference_of_means, n_resamples=num_resamples, method="percentile", rng=rng)
-        .confidence_interval
-    )
-    test = _sps().permutation_test(
+    sps = _sps()
+    interval = sps.bootstrap(
+        (a, b), _difference_of_means, n_resamples=num_resamples, method="percentile", rng=rng
+    ).confidence_interval
+    test = sps.permutation_test(
         (a, b), _distance_of_means, alternative="greater", n_resamples=max_permutations, rng=rng
     )
     exact = math.comb(n + m, n) <= max_permutations
