@@ -1,5 +1,9 @@
 """The floor: a minimal hand-written PyTorch DDPG loop with the trainer's nets, batch and optimiser.
 
+The settings (widths, activations, LayerNorm, learning rates, batch, buffer, γ, τ, σ, reward scale) are
+read from the composed config the trainer case gets, so the floor follows the defaults and any
+``--override``.
+
 No TorchRL, no tensordict: gymnasium Hopper, tensors for the replay buffer, one
 gradient step per env step after a random warm-up. Used by ``train_speed.py`` to
 show what the TorchRL implementation costs over the floor.
@@ -14,6 +18,10 @@ import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
+
+from torchrl_robust.config import Config
+
+ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "silu": nn.SiLU, "elu": nn.ELU}
 
 
 def _mlp(sizes, activation, out_activation=None, layer_norm=False):
@@ -30,33 +38,45 @@ def _mlp(sizes, activation, out_activation=None, layer_norm=False):
 
 
 class HandwrittenDDPG:
-    """DDPG: actor ReLU + tanh, critic SiLU (400-300 by default), Adam 1e-4 / 5e-4, batch 128, τ 0.005.
+    """DDPG: actor MLP + tanh into the action box, critic ``Linear [→ LayerNorm] → act`` layers, Adam.
 
-    ``cells`` sets both networks' hidden widths and ``critic_layer_norm`` adds the trainer's
-    ``Linear → LayerNorm → activation`` critic layers, so the floor matches the case it is compared with.
+    Every setting is ``cfg``'s (the config the trainer case it is compared with was composed from);
+    ``cells`` sets both networks' hidden widths instead of ``cfg.network``'s.
     """
 
     def __init__(
         self,
         env_name: str,
+        cfg: Config,
         device: str = "cpu",
         compile: bool = False,
         warmup: int = 1000,
-        cells: tuple[int, ...] = (400, 300),
-        critic_layer_norm: bool = False,
+        cells: tuple[int, ...] | None = None,
     ) -> None:
+        net, optim = cfg.network, cfg.optim
         self.env = gym.make(env_name)
         obs_dim = self.env.observation_space.shape[0]
         act_dim = self.env.action_space.shape[0]
         self.low = torch.as_tensor(self.env.action_space.low, device=device)
         self.high = torch.as_tensor(self.env.action_space.high, device=device)
         self.device = device
-        self.actor = _mlp([obs_dim, *cells, act_dim], nn.ReLU, nn.Tanh).to(device)
-        self.critic = _mlp([obs_dim + act_dim, *cells, 1], nn.SiLU, layer_norm=critic_layer_norm).to(device)
+        actor_cells = list(cells or net.actor_cells)
+        critic_cells = list(cells or net.critic_cells)
+        self.actor = _mlp([obs_dim, *actor_cells, act_dim], ACTIVATIONS[str(net.actor_activation)], nn.Tanh)
+        self.critic = _mlp(
+            [obs_dim + act_dim, *critic_cells, 1],
+            ACTIVATIONS[str(net.critic_activation)],
+            layer_norm=net.critic_layer_norm,
+        )
+        self.actor, self.critic = self.actor.to(device), self.critic.to(device)
         self.actor_t, self.critic_t = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
-        self.opt_a = torch.optim.Adam(self.actor.parameters(), lr=1e-4)
-        self.opt_c = torch.optim.Adam(self.critic.parameters(), lr=5e-4)
-        size = 500_000
+        self.opt_a = torch.optim.Adam(self.actor.parameters(), lr=optim.actor_lr)
+        self.opt_c = torch.optim.Adam(
+            self.critic.parameters(), lr=optim.critic_lr, weight_decay=optim.critic_weight_decay
+        )
+        self.batch_size, self.gamma, self.tau = optim.batch_size, optim.gamma, optim.tau
+        self.sigma, self.reward_scale = cfg.exploration.sigma, cfg.env.reward_scale
+        size = optim.buffer_size
         self.buf = {
             "s": torch.zeros(size, obs_dim, device=device),
             "a": torch.zeros(size, act_dim, device=device),
@@ -82,13 +102,13 @@ class HandwrittenDDPG:
             action = torch.as_tensor(self.env.action_space.sample(), device=self.device)
         else:
             with torch.no_grad():
-                action = self._act(obs_t) + 0.1 * torch.randn(self.low.shape, device=self.device)
+                action = self._act(obs_t) + self.sigma * torch.randn(self.low.shape, device=self.device)
                 action = action.clamp(self.low, self.high)
         nxt, reward, term, trunc, _ = self.env.step(action.cpu().numpy())
         i = self.n % len(self.buf["s"])
         self.buf["s"][i] = obs_t
         self.buf["a"][i] = action
-        self.buf["r"][i] = float(reward) * 0.01
+        self.buf["r"][i] = float(reward) * self.reward_scale
         self.buf["s2"][i] = torch.as_tensor(nxt, dtype=torch.float32)
         self.buf["term"][i] = float(term)
         self.n += 1
@@ -97,7 +117,7 @@ class HandwrittenDDPG:
     def _update(self, s, a, r, s2, term):
         with torch.no_grad():
             q_next = self.critic_t(torch.cat([s2, self._act_t(s2)], -1))
-            target = r + 0.99 * (1 - term) * q_next
+            target = r + self.gamma * (1 - term) * q_next
         loss_c = (self.critic(torch.cat([s, a], -1)) - target).pow(2).mean()
         self.opt_c.zero_grad(set_to_none=True)
         loss_c.backward()
@@ -109,7 +129,7 @@ class HandwrittenDDPG:
         with torch.no_grad():
             for net, tgt in ((self.actor, self.actor_t), (self.critic, self.critic_t)):
                 for p, pt in zip(net.parameters(), tgt.parameters()):
-                    pt.lerp_(p, 0.005)
+                    pt.lerp_(p, self.tau)
 
     def _act_t(self, obs):
         return (self.actor_t(obs) + 1) / 2 * (self.high - self.low) + self.low
@@ -121,7 +141,7 @@ class HandwrittenDDPG:
             self._env_step()
             t = time.perf_counter()
             idx = torch.as_tensor(
-                self.rng.integers(0, min(self.n, len(self.buf["s"])), 128), device=self.device
+                self.rng.integers(0, min(self.n, len(self.buf["s"])), self.batch_size), device=self.device
             )
             self.update(*(self.buf[k][idx] for k in ("s", "a", "r", "s2", "term")))
             update += time.perf_counter() - t

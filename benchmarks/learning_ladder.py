@@ -1,4 +1,4 @@
-"""Which setting makes today's policies stand? DDPG from run.py's defaults to the field's, one change a rung.
+"""Which setting makes the earlier defaults' policies stand? DDPG from them to the field's, one change a rung.
 
     # one job per rung x seed, one process and one torch thread each; a job writes
     # <out>/<rung>-seed<s>.json when it finishes (finished jobs are skipped, so a folder grows)
@@ -10,10 +10,11 @@
 
 The learner is the project's ``algo=ddpg`` (the main job's learner, α = 0, so the rungs measure
 learning, not robustness) on Hopper-v4, trained by ``run.py``'s ``train``. Rung 0 is ``run.py``'s
-defaults; each later rung changes one more group of settings towards the field's
-(``reference_parity.SETTINGS``: CleanRL's / the TD3 paper's), so the last rung is the project side
-of ``reference_parity.py``'s DDPG. Rungs are cumulative: the difference between neighbours is
-one change.
+defaults until 2026-12-21 (``+preset=defaults_v2``, under which the recorded studies trained); each
+later rung changes one more group of settings towards the field's (``reference_parity.SETTINGS``:
+CleanRL's / the TD3 paper's), so the last rung is ``run.py``'s defaults since, and the project side of
+``reference_parity.py``'s DDPG (but for the buffer, 5e5 here and 1e6 there: no run of 500k frames or
+fewer fills either). Rungs are cumulative: the difference between neighbours is one change.
 
 The evaluation is the trainer's own: 10 deterministic episodes every 10k frames on fixed env
 seeds, with the first critic's calibration (Q/MC) on the same episodes; a run hops when its
@@ -41,8 +42,9 @@ from reference_parity import ENV, SETTINGS, _ci, _machine, _project_curve, gait,
 
 # (name, what this rung changes, the overrides it adds to the rung before it)
 RUNGS: list[tuple[str, str, list[str]]] = [
-    ("default", "run.py's defaults: 400-300, LayerNorm + SiLU critic, reward ×0.01, lr 1e-4 / 5e-4, "
-                "batch 128, 10k random frames", []),
+    ("defaults_v2", "run.py's defaults until 2026-12-21 (+preset=defaults_v2): 400-300, LayerNorm + SiLU "
+                    "critic, reward ×0.01, lr 1e-4 / 5e-4, batch 128, 10k random frames",
+     ["+preset=defaults_v2"]),
     ("reward_scale", "unscaled rewards", ["env.reward_scale=1.0"]),
     ("plain_critic", "plain ReLU critic (no LayerNorm)",
      ["network.critic_activation=relu", "network.critic_layer_norm=false"]),
@@ -51,7 +53,7 @@ RUNGS: list[tuple[str, str, list[str]]] = [
       f"optim.batch_size={SETTINGS['batch_size']}"]),
     ("random_frames", f"{SETTINGS['random_frames'] // 1000}k uniform-random frames",
      [f"train.init_random_frames={SETTINGS['random_frames']}"]),
-    ("size_256", "256-256 actor and critic (the field's settings)",
+    ("size_256", "256-256 actor and critic: the field's settings, run.py's defaults since 2026-12-21",
      ["network.actor_cells=[256,256]", "network.critic_cells=[256,256]"]),
 ]  # fmt: skip
 RUNG_NAMES = [name for name, _, _ in RUNGS]

@@ -17,8 +17,9 @@ too: ``floor@64-64``), ``ear@64-64/s8`` is EAR-DDPG with 8 seeds stacked in one 
 1,000 steps are per job step (one step of every seed); ``seed-steps/s`` counts ``S`` per step,
 and ``gain`` is that over the single-seed case of the same algorithm and size. ``--suite seeds``
 times the throughput table of ``benchmarks/README.md`` (64-64 single, floor, S = 1, 4, 8; and
-400-300 single and floor); ``--suite study_jobs`` every training setting of the Hopper-v4 study
-(``docs/results/hopper-v4/train.sh``, 64-64) at S = 1, 2 and 4, for sizing its jobs.
+the default size's single and floor); ``--suite study_jobs`` every training setting of the Hopper-v4
+study (``docs/results/hopper-v4/train.sh``: 64-64, ``+preset=defaults_v2``) at S = 1, 2 and 4, for
+sizing its jobs.
 
 ``--compile default|reduce-overhead`` adds a compiled twin of every case (``<case>+compiled``:
 the trainer's ``compile=<mode>``, ``torch.compile`` of the hand-written update for the
@@ -79,6 +80,19 @@ SUITES = {
     # unstacked case, as the study's jobs are all stacked (the gain column stays empty)
     "study_jobs": [f"{case}@64-64/s{s}" for case in STUDY_CASES for s in (1, 2, 4)],
 }  # fmt: skip
+# overrides a suite adds before --override's: the study trained at the defaults of its time (train.sh)
+SUITE_OVERRIDES = {"study_jobs": ["+preset=defaults_v2"]}
+
+
+def _settings(cfg) -> dict:
+    """The cost-relevant settings of a composed config: the networks, the batch, the buffer, the schedule."""
+    net = cfg.network
+    return {
+        "actor_cells": list(net.actor_cells), "critic_cells": list(net.critic_cells),
+        "critic_activation": str(net.critic_activation), "critic_layer_norm": bool(net.critic_layer_norm),
+        "batch_size": cfg.optim.batch_size, "buffer_size": cfg.optim.buffer_size,
+        "frames_per_batch": cfg.train.frames_per_batch, "utd_ratio": cfg.train.utd_ratio,
+    }  # fmt: skip
 
 
 def parse_case(spec: str) -> tuple[str, tuple[int, ...] | None, int | None]:
@@ -174,6 +188,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="JSON output path")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    args.override = [*SUITE_OVERRIDES.get(args.suite, []), *args.override]
     base_names = SUITES[args.suite] if args.suite else args.cases.split(",")
     unknown = [n for n in base_names if parse_case(n)[0] != "floor" and parse_case(n)[0] not in CASES]
     if unknown:
@@ -187,15 +202,14 @@ def main() -> None:
         mode = args.compile if twin else "none"
         kind, cells, seeds = parse_case(base)
         if kind == "floor":
-            # the trainer's critic at that size (the config default decides the LayerNorm)
-            layer_norm = compose_config(list(args.override)).network.critic_layer_norm
+            # the trainer's settings (the defaults with --override), at the case's size
             cases[name] = HandwrittenDDPG(
                 args.env,
+                compose_config(list(args.override)),
                 device=args.device,
                 compile=mode != "none",
                 warmup=args.warmup,
-                cells=cells or (400, 300),
-                critic_layer_norm=layer_norm,
+                cells=cells,
             )
         else:
             cases[name] = TrainerCase(
@@ -255,6 +269,8 @@ def main() -> None:
         "cuda": torch.cuda.get_device_name() if args.device == "cuda" else None,
         "overrides": args.override,
         "compile": args.compile,
+        # what the cases were composed at (before their size): a table is only read at the defaults it ran
+        "settings": _settings(compose_config(list(args.override))),
     }
     print(
         f"{args.env} on {meta['device']} ({meta['machine']}, {args.threads} thread(s)), "

@@ -11,11 +11,28 @@ alpha: 0.1
 seed: 0
 device: cpu
 
-# Defaults from evidence (docs/results/learning/): a LayerNorm critic cut DDPG's overestimation of its
-# values on Hopper-v4 from 24-183x to 8-9x (3 seeds each, 200k frames, 64-64 nets). Set here, not in the
-# schema, so that runs saved before it (their config.yaml has no such key) still load as they trained.
+# The shared defaults are the field's settings (CleanRL's td3/ddpg_continuous_action, the TD3 paper):
+# 256-256 ReLU actor and plain critic, Adam 3e-4, batch 256, a 1M buffer, 25k uniform-random frames,
+# unscaled rewards. At them the project's TD3 matches Stable-Baselines3's on Hopper-v4
+# (benchmarks/reference_parity/), and DDPG's critic stays calibrated where the earlier defaults' diverged
+# (Q/MC 4.3 vs 98 at 200k frames, benchmarks/learning_ladder/). Set here, not in the schema, so that a run
+# saved before (its config.yaml lacks a key added since) still loads as it trained; the earlier defaults,
+# under which the recorded studies trained, are +preset=defaults_v2.
 network:
-  critic_layer_norm: true
+  actor_cells: [256, 256]
+  critic_cells: [256, 256]
+  critic_activation: relu
+  critic_layer_norm: false
+optim:
+  actor_lr: 3.0e-4
+  critic_lr: 3.0e-4
+  adversary_lr: 3.0e-4
+  batch_size: 256
+  buffer_size: 1000000
+train:
+  init_random_frames: 25000
+env:
+  reward_scale: 1.0
 
 hydra:
   help:

@@ -86,3 +86,29 @@ def tiny_run(
 def tiny_overrides():
     """:func:`tiny_run`'s default overrides (call ``tiny_run(...)`` for other sizes)."""
     return tiny_run()
+
+
+def main_job_time() -> tuple[float, float]:
+    """``(seconds per 1k learning frames, hours)`` of the main job, from the EAR-DDPG benchmark row.
+
+    The benchmark must have run at today's defaults (its ``settings``), and the hours count the main
+    job's learning frames only (its budget less the uniform-random ones), both as ``run.py`` composes them.
+    """
+    import json
+    import sys
+    from pathlib import Path
+
+    from torchrl_robust.config import compose_config
+
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "benchmarks"))
+    try:
+        from train_speed import _settings
+    finally:
+        sys.path.pop(0)
+    bench = json.loads((root / "benchmarks" / "results_hopper_cpu.json").read_text())
+    cfg = compose_config(["algo=ear_ddpg", "env=Hopper-v4", "alpha=0.1"])
+    assert bench["meta"].get("settings") == _settings(cfg), "results_hopper_cpu.json ran at other defaults"
+    rate = next(r["sec_per_1k_median"] for r in bench["rows"] if r["case"] == "ear")
+    learning = cfg.train.total_frames - cfg.train.init_random_frames
+    return rate, rate * learning / 1000 / 3600

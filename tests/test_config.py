@@ -1,3 +1,4 @@
+import sys
 from pathlib import Path
 
 import pytest
@@ -5,7 +6,7 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
-from torchrl_robust.config import Config, register_configs, to_config, validate_config
+from torchrl_robust.config import Config, compose_config, register_configs, to_config, validate_config
 from torchrl_robust.trainers.trainer import training_alpha
 
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
@@ -39,6 +40,71 @@ def test_defaults_are_shared_across_algorithms():
     cfgs = [OmegaConf.to_container(_compose(f"algo={a}")) for a in ALGOS]
     for key in ("network", "optim", "exploration", "train", "env"):
         assert cfgs[0][key] == cfgs[1][key] == cfgs[2][key], key
+
+
+def test_defaults_are_the_field_settings_the_reference_parity_benchmark_ran():
+    """run.py's defaults are what benchmarks/reference_parity.py puts the project's trainer at (CleanRL's)."""
+    sys.path.insert(0, str(Path(CONF).parent / "benchmarks"))
+    try:
+        from reference_parity import project_overrides
+    finally:
+        sys.path.pop(0)
+    for algo in ("ddpg", "td3"):
+        default = OmegaConf.to_container(_compose(f"algo={algo}"))
+        field = OmegaConf.to_container(_compose(*project_overrides(algo, seed=0, frames=1_000_000)))
+        for key in ("network", "optim", "exploration", "env", "algo"):
+            assert default[key] == field[key], (algo, key)
+        run_keys = ("total_frames", "eval_every", "eval_episodes", "eval_adversary")
+        assert {k: v for k, v in default["train"].items() if k not in run_keys} == {
+            k: v for k, v in field["train"].items() if k not in run_keys
+        }, algo
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "ear_ddpg", "ar_ddpg", "td3", "ear_td3", "sac"])
+def test_defaults_v2_preset_is_every_earlier_default(algo):
+    """+preset=defaults_v2 rebuilds the recorded studies: the defaults of until 2026-12-21, value by value."""
+    cfg = to_config(_compose(f"algo={algo}", "+preset=defaults_v2"))
+    net, optim = cfg.network, cfg.optim
+    assert (net.actor_cells, net.critic_cells, net.critic_activation, net.critic_layer_norm) == (
+        [400, 300], [400, 300], "silu", True)  # fmt: skip
+    assert (optim.actor_lr, optim.critic_lr, optim.adversary_lr, optim.batch_size, optim.buffer_size) == (
+        1e-4, 5e-4, 1e-4, 128, 500_000)  # fmt: skip
+    assert cfg.env.reward_scale == 0.01 and cfg.train.init_random_frames == 10_000
+    # and it differs from today's defaults in each of those (so the studies' scripts must name it)
+    today = to_config(_compose(f"algo={algo}"))
+    assert today.network.critic_cells == [256, 256] and today.env.reward_scale == 1.0
+    assert today.optim.batch_size == 256 and today.train.init_random_frames == 25_000
+
+
+@pytest.mark.parametrize(
+    ("study", "pattern", "own_keys"),
+    [
+        ("hopper-v4", "**/train/*/seed-*/config.yaml", ()),  # train.sh: the preset, 64-64
+        ("hopper-v4-v1", "train/*/config.yaml", ("critic_layer_norm",)),  # +sweep=hopper_study: plain critic
+    ],
+)
+def test_the_recorded_studies_trained_at_the_defaults_v2_preset(study, pattern, own_keys):
+    """Every recorded Hopper study run has +preset=defaults_v2's values (the author group: ear_author's)."""
+    configs = sorted((Path(CONF).parent / "docs" / "results" / study / "record").glob(pattern))
+    assert len(configs) >= 8
+    preset = {"v2": OmegaConf.load(Path(CONF) / "preset" / "defaults_v2.yaml"),
+              "author": OmegaConf.load(Path(CONF) / "preset" / "ear_author.yaml")}  # fmt: skip
+    for path in configs:
+        saved = OmegaConf.load(path)
+        expected = preset["author" if "author" in path.parts else "v2"]
+        for group in ("optim", "exploration", "env", "train"):
+            for key, value in expected[group].items():
+                assert saved[group][key] == value, (path, group, key)
+        for key in {"actor_activation", "critic_activation", "critic_layer_norm"} - set(own_keys):
+            assert saved.network[key] == expected.network[key], (path, key)
+    # and the scripts that trained them still compose to those values
+    script = compose_config(["+sweep=hopper_study", "algo=ddpg"]) if study == "hopper-v4-v1" else None
+    if script is not None:
+        assert (script.optim.batch_size, script.env.reward_scale, script.network.critic_layer_norm) == (
+            128,
+            0.01,
+            False,
+        )
 
 
 def test_tessler_preset():

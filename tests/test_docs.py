@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import main_job_time
 
 from torchrl_robust.config import ALGO_CONFIGS, Config, run_dir_name
 from torchrl_robust.evaluation.cost import same_vm_cost
@@ -156,11 +157,10 @@ def test_getting_started_includes_the_readmes_set_up_commands():
 
 def test_getting_starteds_time_is_the_benchmarks():
     """The main job's time on the page is the EAR-DDPG benchmark's rate over its learning frames."""
-    rows = json.loads((ROOT / "benchmarks" / "results_hopper_cpu.json").read_text())["rows"]
-    rate = next(r["sec_per_1k_median"] for r in rows if r["case"] == "ear")
+    rate, hours = main_job_time()
     text = " ".join(_page("getting-started.md").split())
     assert f"{rate:.1f} s per 1,000 learning frames" in text
-    assert f"About {round(rate * (1_000_000 - 10_000) / 1000 / 3600)} h" in text
+    assert f"About {round(hours)} h" in text
 
 
 def _python_blocks(text: str) -> list[str]:

@@ -39,8 +39,9 @@ def _train_tiny(run_dir, algo="ear_ddpg", seed=0):
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("trained")
-    for algo in ("ddpg", "ear_ddpg"):
-        _train_tiny(root / algo, algo=algo)
+    # another seed for the second run: a judge critic from the same initialisation can pick the same vertices
+    for algo, seed in (("ddpg", 1), ("ear_ddpg", 0)):
+        _train_tiny(root / algo, algo=algo, seed=seed)
     return root
 
 

@@ -2,6 +2,8 @@ import json
 import re
 from pathlib import Path
 
+from conftest import main_job_time
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -78,13 +80,11 @@ def test_readmes_headline_table_is_the_studys_results():
 
 def test_command_1s_time_is_the_benchmarks():
     """The time next to command 1 is the EAR-DDPG benchmark's rate over the main job's learning frames."""
-    rows = json.loads((ROOT / "benchmarks" / "results_hopper_cpu.json").read_text())["rows"]
-    rate = next(r["sec_per_1k_median"] for r in rows if r["case"] == "ear")
+    rate, hours = main_job_time()
     comment = " ".join(
         line for line in (ROOT / "README.md").read_text().splitlines() if line.startswith(("#    ", "# 1."))
     )
     assert f"{rate:.1f} s / 1k learning frames" in comment
-    hours = rate * (1_000_000 - 10_000) / 1000 / 3600
     assert f"about {round(hours)} h" in comment
 
 

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from omegaconf import OmegaConf
 
 from torchrl_robust.evaluation.record import record_sweep
 
@@ -52,6 +53,11 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
     ):
         bash(v2 / "train.sh", *seeds)
     record = tmp_path / "record"
+    # train.sh trains at the defaults of its time (+preset=defaults_v2), not today's: the record rebuilds
+    saved = OmegaConf.load(tmp_path / "out" / "train" / "ear_ddpg" / "seed-1" / "config.yaml")
+    assert (saved.env.reward_scale, saved.network.critic_activation, saved.network.critic_layer_norm) == (
+        0.01, "silu", True)  # fmt: skip
+    assert saved.network.critic_cells == [64, 64] and saved.train.init_random_frames == 150  # the test's own
     # as train.sh says, each group recorded on its own (in-process: record_sweep is the CLI's body)
     assert record_sweep(tmp_path / "out" / "train", record / "train", training=True) == [
         "ddpg/seed-0", "ddpg/seed-1", "ear_ddpg/seed-0", "ear_ddpg/seed-1"]  # fmt: skip

@@ -15,6 +15,7 @@ optim:
   critic_weight_decay: 1.0e-2
   batch_size: 64
   tau: 0.01
+  buffer_size: 1000000  # replay_size in Tessler's main.py
 exploration:
   noise: ou
   target: protagonist

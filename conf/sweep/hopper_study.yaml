@@ -4,8 +4,11 @@
 # Rerunning the same command resumes every unfinished run from its last checkpoint and skips
 # finished ones (the sweep folder is fixed, not timestamped, for that reason).
 # Budget: 300k frames per run with 64-64 networks (Tessler's sizes) so that the 12 runs fit
-# about 3.7 h on this 2-core machine; every other setting is the shared default
-# (400-300 nets would take about 6 h, see benchmarks/README.md).
+# about 3.7 h on this 2-core machine; every other setting is the shared default of its time, written out
+# by +preset=defaults_v2 (400-300 nets would take about 6 h, see benchmarks/README.md).
+defaults:
+  - /preset/defaults_v2
+  - _self_
 hydra:
   mode: MULTIRUN
   sweep:

@@ -13,7 +13,8 @@
 #   python -m torchrl_robust.evaluation.record --train "$OUT/train" --out docs/results/hopper-v4/record
 #   (train-author: --out .../record/author; judges: --out .../record/judges; each gets its own train/)
 # Design, budget and power: DESIGN.md. Every setting: Hopper-v4, alpha = 0.1, 500k frames, 64-64 networks
-# (the +preset=ear_author settings keep their own 400-300), the project's default LayerNorm critic.
+# (the +preset=ear_author settings keep their own 400-300), the project's defaults of the time
+# (+preset=defaults_v2: the LayerNorm + SiLU critic, reward x 0.01, ...).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 OUT="${OUT:-/tmp/hopper-v4-v2}"   # outside the checkout: outputs/ is laid anew every session
@@ -33,23 +34,26 @@ else
   seeds="[$(seq -s, "$first" "$last")]"
 fi
 
+# the defaults of their time (+preset=defaults_v2: 400-300 nets, LayerNorm critic, reward x 0.01, ...), written
+# out so that the recorded runs rebuild unchanged; +preset=ear_author settings name their own preset instead
+V2=(+preset=defaults_v2)
 COMMON=(env=Hopper-v4 alpha=0.1 train.total_frames=500000 train.eval_every=50000 train.eval_episodes=5
         train.checkpoint_every=100000 logger=csv threads=1 "seeds=$seeds")
 NET64=("network.actor_cells=[64,64]" "network.critic_cells=[64,64]")
 
 group=train
 case "$setting" in
-  ddpg)            args=(algo=ddpg "${NET64[@]}") ;;
-  ar_ddpg_10)      args=(algo=ar_ddpg_10 "${NET64[@]}") ;;
-  ar_ddpg_1)       args=(algo=ar_ddpg algo.update_ratio=1 "${NET64[@]}") ;;
-  ear_ddpg)        args=(algo=ear_ddpg "${NET64[@]}") ;;
-  td3)             args=(algo=td3 "${NET64[@]}") ;;
-  ar_td3_1)        args=(algo=ar_td3 "${NET64[@]}") ;;
-  ear_td3)         args=(algo=ear_td3 "${NET64[@]}") ;;
+  ddpg)            args=(algo=ddpg "${V2[@]}" "${NET64[@]}") ;;
+  ar_ddpg_10)      args=(algo=ar_ddpg_10 "${V2[@]}" "${NET64[@]}") ;;
+  ar_ddpg_1)       args=(algo=ar_ddpg algo.update_ratio=1 "${V2[@]}" "${NET64[@]}") ;;
+  ear_ddpg)        args=(algo=ear_ddpg "${V2[@]}" "${NET64[@]}") ;;
+  td3)             args=(algo=td3 "${V2[@]}" "${NET64[@]}") ;;
+  ar_td3_1)        args=(algo=ar_td3 "${V2[@]}" "${NET64[@]}") ;;
+  ear_td3)         args=(algo=ear_td3 "${V2[@]}" "${NET64[@]}") ;;
   ear_ddpg_author) args=(algo=ear_ddpg +preset=ear_author); group=train-author ;;
   ar_ddpg_1_author) args=(algo=ar_ddpg algo.update_ratio=1 +preset=ear_author); group=train-author ;;
-  judge_ddpg)      args=(algo=ddpg "${NET64[@]}"); group=judges ;;   # the DDPG family's judge: seed 100
-  judge_td3)       args=(algo=td3 "${NET64[@]}"); group=judges ;;    # the TD3 family's judge: seed 100
+  judge_ddpg)      args=(algo=ddpg "${V2[@]}" "${NET64[@]}"); group=judges ;;   # the DDPG family's judge: seed 100
+  judge_td3)       args=(algo=td3 "${V2[@]}" "${NET64[@]}"); group=judges ;;    # the TD3 family's judge: seed 100
   *) echo "unknown setting '$setting' (see the case list in $0)" >&2; exit 2 ;;
 esac
 

@@ -15,7 +15,7 @@ cd "$(dirname "$0")/../../.."
 OUT="${OUT:-outputs/learning-pilot}"   # outside git; the small files are copied into record/
 export WANDB_MODE="${WANDB_MODE:-disabled}"
 stage="${1:-all}"
-COMMON=(env=Hopper-v4 alpha=0.1 "network.actor_cells=[64,64]" "network.critic_cells=[64,64]"
+COMMON=(+preset=defaults_v2 env=Hopper-v4 alpha=0.1 "network.actor_cells=[64,64]" "network.critic_cells=[64,64]"
         train.total_frames=200000 train.eval_every=50000 train.checkpoint_every=50000
         train.eval_episodes=10 logger=csv seed=0,1,2)
 
