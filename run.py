@@ -32,11 +32,10 @@ def main(cfg: DictConfig) -> dict:
         config = validated(cfg, run_dir)
     except UsageError as err:
         exit_on_usage_error(err)
-    # torch, TorchRL and the trainer only now: a bad command line or --help answers without them
-    from torchrl_robust.evaluation.job import run_grid_job
-    from torchrl_robust.trainers import train, train_seeds
-
     if config.checkpoint:
+        # an evaluation job imports torch only for the runs it evaluates (a rerun that finds them done: none)
+        from torchrl_robust.evaluation.job import run_grid_job
+
         payload = run_grid_job(config, run_dir)
         runs, reused, seconds = len(payload["runs"]), payload["reused_runs"], payload["evaluated_s"]
         done = f"evaluated in {seconds:.1f} s"
@@ -46,6 +45,9 @@ def main(cfg: DictConfig) -> dict:
             done = f"evaluated: {runs - reused} in {seconds:.1f} s, {reused} from earlier results"
         log.info("%d run(s) %s -> %s/grid.json", runs, done, run_dir)
         return payload
+    # torch, TorchRL and the trainer only now: a bad command line or --help answers without them
+    from torchrl_robust.trainers import train, train_seeds
+
     if config.seeds:
         # one seed-vectorised job: seed s fills <run dir>/seed-<s>/ as a single run would
         results = train_seeds(config, run_dir)

@@ -336,11 +336,14 @@ def test_evaluation_modules_import_only_lower_layers():
 
 
 def test_reading_and_summaries_load_no_plots():
-    """The package and the summary import neither the plots nor matplotlib (the optional plots extra)."""
+    """The package, the summary, the job and the record import neither the plots nor matplotlib (the
+    optional plots extra), nor torch: an evaluation rerun that finds its work done reads files only."""
     code = (
-        "import sys, torchrl_robust.evaluation, torchrl_robust.evaluation.summary; "
+        "import sys, torchrl_robust.evaluation, torchrl_robust.evaluation.summary, "
+        "torchrl_robust.evaluation.summarize, torchrl_robust.evaluation.job, "
+        "torchrl_robust.evaluation.record; "
         "print(sorted(m for m in sys.modules if m in ('matplotlib', 'torchrl_robust.evaluation.plots', "
-        "'torchrl_robust.evaluation.report')))"
+        "'torchrl_robust.evaluation.report', 'torch', 'tensordict', 'torchrl')))"
     )
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert proc.stdout.strip() == "[]"
@@ -367,3 +370,38 @@ def test_write_summary_draws_only_with_a_plot_function(tmp_path):
     ]
     assert json.loads((tmp_path / "summary.json").read_text())["plots"] == payload["plots"]
     assert _summary(tmp_path)[0]["label"] == "DDPG" and _summary(tmp_path)[0]["return_mean"] == "12.0"
+
+
+def test_a_summary_is_rebuilt_only_when_its_jobs_files_change(tmp_path):
+    """A rerun that changed no job's files (every job resumed) keeps summary.csv / .json as they are."""
+    job = tmp_path / "0_job"
+    (job / ".hydra").mkdir(parents=True)
+    (job / ".hydra" / "overrides.yaml").write_text("- seed=0\n")
+    result = {"status": "complete", "algo": "ar_ddpg", "update_ratio": 10, "schedule": "extra", "alpha": 0.1,
+              "seed": 0, "env": "Hopper-v4", "final_eval_return": 12.0}  # fmt: skip
+    (job / "result.json").write_text(json.dumps(result))
+    first = write_summary(tmp_path)
+    files = {p: p.stat().st_mtime_ns for p in tmp_path.glob("summary.*")}
+    (job / ".hydra" / "overrides.yaml").write_text("- seed=0\n")  # Hydra rewrites it on every rerun
+    assert (
+        write_summary(tmp_path) == first
+        and {p: p.stat().st_mtime_ns for p in tmp_path.glob("summary.*")} == files
+    )
+    (job / "result.json").write_text(json.dumps({**result, "final_eval_return": 13.0}))  # a job that changed
+    assert write_summary(tmp_path)["by_algorithm"][0]["return_mean"] == 13.0
+    assert (
+        _summary(tmp_path)[0]["label"] == "AR-DDPG (10:1)" and _summary(tmp_path)[0]["return_mean"] == "13.0"
+    )
+    drawn = []
+
+    def plot(summary_csv, out):
+        drawn.append(out)
+        (out / "fake.png").write_bytes(b"png")
+        return [out / "fake.png"]
+
+    write_summary(tmp_path, plots=plot)  # figures asked for: the summary had none, so they are drawn
+    write_summary(tmp_path, plots=plot)  # and then they are there
+    assert drawn == [tmp_path]
+    (tmp_path / "fake.png").unlink()  # a figure gone is drawn again
+    write_summary(tmp_path, plots=plot)
+    assert drawn == [tmp_path, tmp_path]

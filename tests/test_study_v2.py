@@ -5,6 +5,7 @@ In its own file so that the suite's xdist workers (``--dist loadfile``) run it b
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -39,10 +40,14 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
         "hydra/launcher=basic hydra.callbacks.summary.plots=false",
     }
 
-    def bash(*args):
-        proc = subprocess.run(["bash", *map(str, args)], env=env, capture_output=True, text=True, timeout=900)
+    def bash(*args, imports=False):
+        # imports: every Python process prints what it imports (PYTHONPROFILEIMPORTTIME), returned too
+        extra = {"PYTHONPROFILEIMPORTTIME": "1"} if imports else {}
+        proc = subprocess.run(
+            ["bash", *map(str, args)], env={**env, **extra}, capture_output=True, text=True, timeout=900
+        )
         assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
-        return proc.stdout
+        return (proc.stdout, proc.stderr) if imports else proc.stdout
 
     for seeds in (
         ("ddpg", 0, 1),
@@ -69,10 +74,15 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
         bash(v2 / "reproduce.sh", stage)
     # a later session, whose $EVAL is gone: every job starts from its recorded grid.json, nothing is redone
     shutil.rmtree(tmp_path / "eval")
-    again = bash(v2 / "reproduce.sh", "eval")
+    again, imported = bash(v2 / "reproduce.sh", "eval", imports=True)
     assert again.count("already evaluated (resume)") == 3 * 2 and "evaluated in" not in again
+    # finding its work done, no job imported torch: the resume check and the summaries read files only
+    assert not re.search(r"\|\s+torch$", imported, re.M) and re.search(r"\|\s+hydra$", imported, re.M)
+    summaries = {p: p.stat().st_mtime_ns for p in (tmp_path / "eval").rglob("summary.*")}
     only = bash(v2 / "reproduce.sh", "eval", "ear_ddpg")  # a session's new setting alone
     assert only.count("already evaluated (resume)") == 2 and "mass_friction/ddpg/" not in only
+    # and a summary whose jobs' files did not change is not rebuilt
+    assert {p: p.stat().st_mtime_ns for p in (tmp_path / "eval").rglob("summary.*")} == summaries
     bash(v2 / "reproduce.sh", "record")  # and recording that again keeps every recorded file
     assert sorted(p.name for p in (record / "mass_friction" / "ear_ddpg").iterdir()) == [
         ".hydra",

@@ -23,10 +23,11 @@ from __future__ import annotations
 import functools
 import hashlib
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from hydra.core.config_store import ConfigStore
@@ -61,6 +62,7 @@ __all__ = [
     "Search",
     "TD3Config",
     "TrainConfig",
+    "algo_label_of",
     "compose_config",
     "config_differences",
     "config_to_dict",
@@ -153,6 +155,20 @@ class AlgoConfig:
     """
 
     name: str = MISSING
+    #: the algorithm's name in tables and plots (``"EAR-DDPG"``); :meth:`label_of` adds its configuration.
+    #: Here, with the schema, not with the algorithm object: a summary or report labels runs from their
+    #: records without importing torch.
+    display_name: ClassVar[str] = ""
+
+    @classmethod
+    def label_of(cls, info: Mapping[str, Any]) -> str:
+        """The display label of a run of this algorithm from its ``result.json`` / ``grid.json`` run info.
+
+        Examples:
+            >>> DDPGConfig.label_of({"algo": "ddpg"})
+            'DDPG'
+        """
+        return cls.display_name
 
 
 @dataclass
@@ -160,6 +176,7 @@ class DDPGConfig(AlgoConfig):
     """Nominal DDPG: trains with α = 0, no adversary; evaluated against the attack at ``alpha``."""
 
     name: str = "ddpg"
+    display_name: ClassVar[str] = "DDPG"
 
 
 @dataclass
@@ -192,8 +209,22 @@ class ARDDPGConfig(RobustAlgoConfig):
     """
 
     name: str = "ar_ddpg"
+    display_name: ClassVar[str] = "AR-DDPG"
     update_ratio: int = 1
     schedule: Schedule = Schedule.extra
+
+    @classmethod
+    def label_of(cls, info: Mapping[str, Any]) -> str:
+        """``"AR-DDPG (10:1)"``; the ``alternate`` schedule is named, so it is never pooled with ``extra``.
+
+        Examples:
+            >>> ARDDPGConfig.label_of({"algo": "ar_ddpg", "update_ratio": 1, "schedule": "alternate"})
+            'AR-DDPG (1:1, alternate)'
+        """
+        ratio = f"{info['update_ratio']}:1" if info.get("update_ratio") else ""
+        alternate = "alternate" if info.get("schedule") == Schedule.alternate else ""
+        parts = [p for p in (ratio, alternate) if p]
+        return f"{cls.display_name} ({', '.join(parts)})" if parts else cls.display_name
 
 
 @dataclass
@@ -207,6 +238,7 @@ class EARDDPGConfig(RobustAlgoConfig):
     """
 
     name: str = "ear_ddpg"
+    display_name: ClassVar[str] = "EAR-DDPG"
     search: Search = Search.exhaustive
     max_vertices: int = 4096
 
@@ -227,6 +259,7 @@ class TD3Config(AlgoConfig):
     """
 
     name: str = "td3"
+    display_name: ClassVar[str] = "TD3"
     policy_delay: int = 2
     policy_noise: float = 0.2
     noise_clip: float = 0.5
@@ -237,6 +270,7 @@ class ARTD3Config(ARDDPGConfig, TD3Config):
     """AR-TD3: AR-DDPG's learned adversary (ratio, schedule, α curriculum) on TD3's twin critics."""
 
     name: str = "ar_td3"
+    display_name: ClassVar[str] = "AR-TD3"
 
 
 @dataclass
@@ -244,6 +278,7 @@ class EARTD3Config(EARDDPGConfig, TD3Config):
     """EAR-TD3: EAR-DDPG's vertex adversary (search, max_vertices, α curriculum) on TD3's twin critics."""
 
     name: str = "ear_td3"
+    display_name: ClassVar[str] = "EAR-TD3"
 
 
 @dataclass
@@ -265,6 +300,7 @@ class SACConfig(AlgoConfig):
     """
 
     name: str = "sac"
+    display_name: ClassVar[str] = "SAC"
     temperature_init: float = 1.0
     temperature_lr: float = 3e-4
     learn_temperature: bool = True
@@ -277,6 +313,7 @@ class ARSACConfig(ARDDPGConfig, SACConfig):
     """AR-SAC: AR-DDPG's learned adversary (ratio, schedule, α curriculum) against SAC's protagonist."""
 
     name: str = "ar_sac"
+    display_name: ClassVar[str] = "AR-SAC"
 
 
 @dataclass
@@ -284,6 +321,7 @@ class EARSACConfig(EARDDPGConfig, SACConfig):
     """EAR-SAC: EAR-DDPG's vertex adversary (search, max_vertices, α curriculum) against SAC's protagonist."""
 
     name: str = "ear_sac"
+    display_name: ClassVar[str] = "EAR-SAC"
 
 
 #: name -> schema; the ``algo`` config group's ``<name>_schema`` nodes (listed in the config reference)
@@ -298,6 +336,21 @@ ALGO_CONFIGS: dict[str, type[AlgoConfig]] = {
     )
     for c in family
 }
+
+
+def algo_label_of(info: Mapping[str, Any]) -> str:
+    """The display label of a recorded run (``result.json`` / ``grid.json`` run info with ``algo``).
+
+    Unknown algorithm names are shown as they are. Its schema's :meth:`AlgoConfig.label_of`: no torch.
+
+    Examples:
+        >>> algo_label_of({"algo": "ar_ddpg", "update_ratio": 10, "schedule": "extra"})
+        'AR-DDPG (10:1)'
+    """
+    schema = ALGO_CONFIGS.get(str(info["algo"]))
+    return str(info["algo"]) if schema is None else schema.label_of(info)
+
+
 # fields every algorithm's config carried before the per-algorithm schemas (checkpoints
 # and records written before then): dropped where the algorithm has no such field
 _LEGACY_ALGO_FIELDS = (

@@ -42,7 +42,8 @@ __all__ = [
 def label_of(info) -> str:
     """The display label of a recorded run (``result.json`` / ``grid.json`` run info with ``algo``).
 
-    Unknown algorithm names are shown as they are.
+    Unknown algorithm names are shown as they are; :func:`torchrl_robust.config.algo_label_of`, which needs
+    no torch, is the same.
 
     Examples:
         >>> label_of({"algo": "ar_ddpg", "update_ratio": 10, "schedule": "extra"})

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 from tensordict.nn import TensorDictModuleBase
@@ -10,7 +9,7 @@ from torchrl.data import Bounded
 
 from torchrl_robust.algorithms.base import RobustAlgorithm, register_algorithm
 from torchrl_robust.algorithms.schedule import UpdateSchedule
-from torchrl_robust.config import ARDDPGConfig, NetworkConfig, Schedule
+from torchrl_robust.config import ARDDPGConfig, NetworkConfig
 from torchrl_robust.modules.alpha import AlphaSchedule
 from torchrl_robust.modules.networks import make_actor
 from torchrl_robust.objectives import ARDDPGAdversaryLoss, RobustDDPGLoss
@@ -29,18 +28,9 @@ class ARDDPG(RobustAlgorithm):
     """
 
     name = "ar_ddpg"
-    display_name = "AR-DDPG"
     config_class = ARDDPGConfig
     learned_adversary = True
     cfg: ARDDPGConfig
-
-    @classmethod
-    def label_of(cls, info: Mapping[str, Any]) -> str:
-        """``"AR-DDPG (10:1)"``; the ``alternate`` schedule is named, so it is never pooled with ``extra``."""
-        ratio = f"{info['update_ratio']}:1" if info.get("update_ratio") else ""
-        alternate = "alternate" if info.get("schedule") == Schedule.alternate else ""
-        parts = [p for p in (ratio, alternate) if p]
-        return f"{cls.display_name} ({', '.join(parts)})" if parts else cls.display_name
 
     def run_info(self, adversary: TensorDictModuleBase | None = None) -> dict[str, Any]:
         """Update ratio and schedule."""

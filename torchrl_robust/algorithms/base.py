@@ -56,14 +56,20 @@ class Algorithm:
 
     #: the registered name, ``algo.name`` (``"ear_ddpg"``)
     name: ClassVar[str]
-    #: the name in tables and plots (``"EAR-DDPG"``); :attr:`label` adds the configuration
-    display_name: ClassVar[str]
-    #: the algorithm's schema in :mod:`torchrl_robust.config`, the ``algo`` group's node
+    #: the algorithm's schema in :mod:`torchrl_robust.config`, the ``algo`` group's node; it names the
+    #: algorithm (``display_name``, ``label_of``), so records are labelled without this object
     config_class: ClassVar[type[AlgoConfig]]
+    #: the name in tables and plots (``"EAR-DDPG"``), the schema's; :attr:`label` adds the configuration
+    display_name: ClassVar[str]
     #: whether make_adversary returns a network with its own optimiser and loss
     learned_adversary: ClassVar[bool] = False
     #: whether collection adds the ``exploration`` group's noise (SAC samples its own policy instead)
     additive_exploration: ClassVar[bool] = True
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "config_class" in cls.__dict__:
+            cls.display_name = cls.config_class.display_name
 
     def __init__(self, cfg: AlgoConfig | None = None) -> None:
         cfg = self.config_class() if cfg is None else cfg
@@ -76,8 +82,8 @@ class Algorithm:
     # ------------------------------------------------------------------ description
     @classmethod
     def label_of(cls, info: Mapping[str, Any]) -> str:
-        """The display label of a run from its ``result.json`` / ``grid.json`` run info."""
-        return cls.display_name
+        """The display label of a run from its ``result.json`` / ``grid.json`` run info (the schema's)."""
+        return cls.config_class.label_of(info)
 
     @property
     def label(self) -> str:

@@ -19,7 +19,6 @@ class DDPG(Algorithm):
     """
 
     name = "ddpg"
-    display_name = "DDPG"
     config_class = DDPGConfig
 
     def alpha_schedule(self, alpha: float) -> AlphaSchedule:

@@ -25,7 +25,6 @@ class EARDDPG(RobustAlgorithm):
     """
 
     name = "ear_ddpg"
-    display_name = "EAR-DDPG"
     config_class = EARDDPGConfig
     cfg: EARDDPGConfig
 

@@ -112,7 +112,6 @@ class SAC(_SACFamily, DDPG):
     """
 
     name = "sac"
-    display_name = "SAC"
     config_class = SACConfig
     cfg: SACConfig
 
@@ -129,7 +128,6 @@ class ARSAC(_SACFamily, ARDDPG):
     """
 
     name = "ar_sac"
-    display_name = "AR-SAC"
     config_class = ARSACConfig
     cfg: ARSACConfig
 
@@ -151,6 +149,5 @@ class EARSAC(_SACFamily, EARDDPG):
     """
 
     name = "ear_sac"
-    display_name = "EAR-SAC"
     config_class = EARSACConfig
     cfg: EARSACConfig

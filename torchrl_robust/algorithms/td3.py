@@ -127,7 +127,6 @@ class TD3(_TD3Family, DDPG):
     """
 
     name = "td3"
-    display_name = "TD3"
     config_class = TD3Config
     cfg: TD3Config
 
@@ -144,7 +143,6 @@ class ARTD3(_TD3Family, ARDDPG):
     """
 
     name = "ar_td3"
-    display_name = "AR-TD3"
     config_class = ARTD3Config
     cfg: ARTD3Config
 
@@ -166,6 +164,5 @@ class EARTD3(_TD3Family, EARDDPG):
     """
 
     name = "ear_td3"
-    display_name = "EAR-TD3"
     config_class = EARTD3Config
     cfg: EARTD3Config

@@ -68,8 +68,8 @@ from torchrl_robust.config import (
 )
 from torchrl_robust.envs.mujoco_params import set_mujoco_scales
 from torchrl_robust.evaluation.stats import mean_ci
-from torchrl_robust.evaluation.sweep import EvaluationWarning, read_result
-from torchrl_robust.trainers.checkpoint import CheckpointError, CheckpointManager, run_complete
+from torchrl_robust.evaluation.sweep import EvaluationWarning, evaluated_checkpoint
+from torchrl_robust.trainers.checkpoint import CheckpointError, run_complete
 from torchrl_robust.trainers.evaluation import Episode, attack_drop, critic_calibration
 from torchrl_robust.trainers.factories import mix_transform
 from torchrl_robust.trainers.runs import load_run
@@ -316,39 +316,6 @@ def _judge_checks(
         if drop is None
         else [drop["attack_drop_ci_low"], drop["attack_drop_ci_high"]],
     }
-
-
-def evaluated_checkpoint(run_dir: str | Path) -> tuple[int, bool]:
-    """``(frames, complete)`` of the checkpoint a run is evaluated at: its newest valid one.
-
-    ``complete`` says the run finished (a complete ``result.json``). A finished run is only
-    evaluated at the checkpoint it finished at: when its final checkpoint is damaged or gone,
-    :class:`~torchrl_robust.trainers.checkpoint.CheckpointManager` falls back to an earlier
-    one, whose policy is not the finished run's, so that is an error rather than a run
-    reported as finished at fewer frames than its ``result.json`` says.
-
-    Raises:
-        FileNotFoundError: the run has no checkpoint.
-        CheckpointError: its checkpoints are all damaged, or its ``result.json`` says it finished
-            at other frames than its newest valid checkpoint's (the message names both).
-    """
-    run_dir = Path(run_dir)
-    loaded = CheckpointManager(run_dir / "checkpoints").load()
-    if loaded is None:
-        raise FileNotFoundError(f"{run_dir} has no checkpoint to evaluate (checkpoints/ holds none).")
-    frames, complete = int(loaded[0]["run_state"]["frames"]), run_complete(run_dir)
-    # a result.json written before it held frames cannot be checked: such runs kept every checkpoint
-    final = (read_result(run_dir) or {}).get("frames") if complete else None
-    if final is not None and int(final) != frames:
-        raise CheckpointError(
-            f"{run_dir} finished at {int(final):,} frames (result.json), but its newest valid checkpoint, "
-            f"{loaded[1].name}, is at {frames:,}: the final checkpoint is damaged or missing (see the "
-            "CheckpointWarning naming it), and an earlier checkpoint is not the finished run. Restore the "
-            "run's checkpoints from a copy (a record made with python -m torchrl_robust.evaluation.record "
-            "holds the final one); or, to evaluate the earlier checkpoint as an unfinished run, move "
-            "result.json aside."
-        )
-    return frames, complete
 
 
 def _load_judge(judge: str | Path, cfg: Config) -> Config:

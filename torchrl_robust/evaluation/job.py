@@ -24,17 +24,17 @@ from typing import Any
 from omegaconf import OmegaConf
 
 from torchrl_robust.config import Config, validate_config
-from torchrl_robust.evaluation.grid import evaluate_grid, evaluated_checkpoint
 from torchrl_robust.evaluation.sweep import (
     GRID_FILE,
     RUN_CHECKS,
     EvaluationWarning,
     base_status,
     dir_key,
+    evaluated_checkpoint,
     mark_duplicates,
     read_grid,
 )
-from torchrl_robust.trainers.checkpoint import CheckpointError
+from torchrl_robust.trainers.checkpoint_files import CheckpointError
 from torchrl_robust.trainers.lock import RunLock, RunLockedError
 
 __all__ = ["GRID_COLUMNS", "PROGRESS_FILE", "EvaluationJobError", "find_runs", "run_grid_job"]
@@ -265,6 +265,9 @@ def _run_grid_job(cfg: Config, out_dir: Path) -> dict[str, Any]:
             unchanged &= final  # a run from the progress file is not in grid.json yet
             continue
         unchanged = False
+        # torch, TorchRL and the envs only now: a rerun that finds every run done needs none of them
+        from torchrl_robust.evaluation.grid import evaluate_grid
+
         started = time.perf_counter()
         try:
             entry = evaluate_grid(

@@ -41,7 +41,7 @@ from pathlib import Path
 import yaml
 
 from torchrl_robust.evaluation.sweep import GRID_FILE, RESULT_FILE, job_dirs, read_result, run_dirs_of
-from torchrl_robust.trainers.checkpoint import CheckpointError, CheckpointManager, run_complete
+from torchrl_robust.trainers.checkpoint_files import CheckpointError, run_complete
 
 __all__ = ["EVAL_FILES", "SLIM_STATE_KEYS", "TRAIN_FILES", "main", "record_sweep"]
 
@@ -72,6 +72,9 @@ def _record_job(job: Path, dest: Path, training: bool, overrides: list[str] | No
     """Copies one job (or one seed's run folder, with ``overrides`` as its own) into ``dest``."""
     loaded = None
     if training:  # checked before anything is written: a refused run leaves no temporary folder
+        # torch only here: recording an evaluation sweep copies files
+        from torchrl_robust.trainers.checkpoint import CheckpointManager
+
         loaded = CheckpointManager(job / "checkpoints").load()
         if loaded is None:
             raise FileNotFoundError(f"{job} is marked complete but has no checkpoint to record.")

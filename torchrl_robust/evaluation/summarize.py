@@ -70,9 +70,12 @@ class SummaryCallback(Callback):
             "status": "failed" if failed else "ok",
             "error": repr(job_return._return_value) if failed else None,
         }
-        tmp = job_dir / f"{JOB_STATUS_FILE}.tmp"
-        tmp.write_text(json.dumps(status))
-        os.replace(tmp, job_dir / JOB_STATUS_FILE)
+        text = json.dumps(status)
+        path = job_dir / JOB_STATUS_FILE
+        if not path.exists() or path.read_text() != text:  # unchanged: the summary need not be rebuilt
+            tmp = job_dir / f"{JOB_STATUS_FILE}.tmp"
+            tmp.write_text(text)
+            os.replace(tmp, path)
         summarize_sweep(Path(config.hydra.sweep.dir), plots=False)
 
     def on_multirun_end(self, config, **kwargs) -> None:

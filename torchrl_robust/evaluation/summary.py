@@ -12,6 +12,7 @@ incomplete) and draws nothing itself. Plots sit above it
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import os
 import warnings
@@ -20,8 +21,12 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+from torchrl_robust.config import algo_label_of
 from torchrl_robust.evaluation.stats import mean_ci
 from torchrl_robust.evaluation.sweep import (
+    GRID_FILE,
+    JOB_STATUS_FILE,
+    RESULT_FILE,
     RUN_CHECKS,
     EvaluationWarning,
     evaluation_records,
@@ -69,14 +74,11 @@ SUMMARY_COLUMNS = [
 def algo_label(algo: str, update_ratio: int | None = None, schedule: str | None = None) -> str:
     """A display name: ``"AR-DDPG (10:1)"``, ``"AR-DDPG (1:1, alternate)"``, ``"EAR-DDPG"``, ``"DDPG"``.
 
-    Asks the algorithm object (:func:`torchrl_robust.algorithms.label_of`); the default
-    schedule (``extra``) is left out, ``alternate`` is named, so the two are never pooled.
+    Asks the algorithm's schema (:func:`torchrl_robust.config.algo_label_of`, no torch: the sweep summary
+    callback, built by Hydra for every run.py command, uses it); the default schedule (``extra``) is left
+    out, ``alternate`` is named, so the two are never pooled.
     """
-    # here, not at the top: the sweep summary callback (built by Hydra for every run.py command) imports
-    # this module, and the algorithms import torch
-    from torchrl_robust.algorithms import label_of
-
-    return label_of({"algo": algo, "update_ratio": update_ratio, "schedule": schedule})
+    return algo_label_of({"algo": algo, "update_ratio": update_ratio, "schedule": schedule})
 
 
 #: display order of the algorithms in tables and plots; other labels follow, sorted
@@ -271,6 +273,40 @@ def write_summary_csv(rows: Iterable[dict[str, Any]], path: str | Path) -> Path:
     return path
 
 
+def _inputs_fingerprint(sweep_dir: Path) -> str:
+    """A digest of every file the summary reads (name, size, mtime) and of its columns.
+
+    A job's log and ``.hydra/overrides.yaml`` are read only when it has no results (a failed job), so
+    only then are they inputs: each run of a job rewrites them.
+    """
+    digest = hashlib.sha256(json.dumps(SUMMARY_COLUMNS).encode())
+    for job in job_dirs(sweep_dir):
+        results = [job / GRID_FILE, job / RESULT_FILE, *job.glob(f"seed-*/{RESULT_FILE}")]
+        files = [*results, job / JOB_STATUS_FILE]
+        if not any(f.exists() for f in results):
+            files += [job / ".hydra" / "overrides.yaml", *sorted(job.glob("*.log"))]
+        for f in files:
+            if f.exists():
+                stat = f.stat()
+                digest.update(f"{f.relative_to(sweep_dir)}:{stat.st_size}:{stat.st_mtime_ns}\n".encode())
+    return digest.hexdigest()
+
+
+def _up_to_date(sweep_dir: Path, inputs: str, *, plots: bool) -> dict[str, Any] | None:
+    """The sweep's ``summary.json`` when it was written from exactly ``inputs`` (and has plots if asked)."""
+    try:
+        payload = json.loads((sweep_dir / "summary.json").read_text())
+    except (FileNotFoundError, ValueError):
+        return None
+    if payload.get("inputs") != inputs or not (sweep_dir / "summary.csv").exists():
+        return None
+    drawn = payload.get("plots")
+    missing = drawn is None or not all(Path(p).exists() for p in drawn)
+    if plots and missing and payload.get("by_algorithm"):  # figures asked for, and something to draw
+        return None
+    return payload
+
+
 def write_summary(
     sweep_dir: str | Path, *, plots: Callable[[Path, Path], list[Path]] | bool = False
 ) -> dict[str, Any]:
@@ -291,6 +327,9 @@ def write_summary(
             "plots=torchrl_robust.evaluation.plots.plot_summary."
         )
     sweep_dir = Path(sweep_dir)
+    inputs = _inputs_fingerprint(sweep_dir)
+    if (done := _up_to_date(sweep_dir, inputs, plots=bool(plots))) is not None:
+        return done  # a rerun that changed no job's files (every job resumed): nothing to rewrite
     rows = collect_rows(sweep_dir)
     write_summary_csv(rows, sweep_dir / "summary.csv")
     # an unfinished, duplicate or partial run was evaluated: its job did not fail, the run is left out
@@ -304,6 +343,7 @@ def write_summary(
         "excluded_runs": [dict(zip(("job", "run_dir", "status"), r, strict=True)) for r in left_out],
         "rows": len(rows),
         "by_algorithm": _aggregate(rows),
+        "inputs": inputs,
     }
     if plots and any(r["status"] == "ok" for r in rows):
         payload["plots"] = [str(p) for p in plots(sweep_dir / "summary.csv", sweep_dir)]

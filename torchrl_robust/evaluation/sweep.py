@@ -38,6 +38,13 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from torchrl_robust.trainers.checkpoint_files import (
+    CheckpointError,
+    checkpoint_frames,
+    newest_valid_checkpoint,
+    run_complete,
+)
+
 __all__ = [
     "GRID_FILE",
     "JOB_STATUS_FILE",
@@ -47,6 +54,7 @@ __all__ = [
     "EvaluationWarning",
     "base_status",
     "dir_key",
+    "evaluated_checkpoint",
     "evaluation_records",
     "grid_records",
     "job_dirs",
@@ -246,3 +254,37 @@ def training_records(sweep_dir: str | Path) -> list[dict[str, Any]]:
         for run in run_dirs_of(job)
         if (result := read_result(run)) is not None
     ]
+
+
+def evaluated_checkpoint(run_dir: str | Path) -> tuple[int, bool]:
+    """``(frames, complete)`` of the checkpoint a run is evaluated at: its newest valid one.
+
+    ``complete`` says the run finished (a complete ``result.json``). A finished run is only
+    evaluated at the checkpoint it finished at: when its final checkpoint is damaged or gone,
+    :class:`~torchrl_robust.trainers.checkpoint.CheckpointManager` falls back to an earlier
+    one, whose policy is not the finished run's, so that is an error rather than a run
+    reported as finished at fewer frames than its ``result.json`` says.
+
+    Raises:
+        FileNotFoundError: the run has no checkpoint.
+        CheckpointError: its checkpoints are all damaged, or its ``result.json`` says it finished
+            at other frames than its newest valid checkpoint's (the message names both).
+    """
+    run_dir = Path(run_dir)
+    # from the files alone (no torch): an evaluation rerun that finds every run done stays cheap
+    newest = newest_valid_checkpoint(run_dir / "checkpoints")
+    if newest is None:
+        raise FileNotFoundError(f"{run_dir} has no checkpoint to evaluate (checkpoints/ holds none).")
+    frames, complete = checkpoint_frames(newest), run_complete(run_dir)
+    # a result.json written before it held frames cannot be checked: such runs kept every checkpoint
+    final = (read_result(run_dir) or {}).get("frames") if complete else None
+    if final is not None and int(final) != frames:
+        raise CheckpointError(
+            f"{run_dir} finished at {int(final):,} frames (result.json), but its newest valid checkpoint, "
+            f"{newest.name}, is at {frames:,}: the final checkpoint is damaged or missing (see the "
+            "CheckpointWarning naming it), and an earlier checkpoint is not the finished run. Restore the "
+            "run's checkpoints from a copy (a record made with python -m torchrl_robust.evaluation.record "
+            "holds the final one); or, to evaluate the earlier checkpoint as an unfinished run, move "
+            "result.json aside."
+        )
+    return frames, complete

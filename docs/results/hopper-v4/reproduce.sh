@@ -2,8 +2,8 @@
 # Hopper-v4 study, second edition: evaluation of the recorded runs, its record, the report.
 #   bash docs/results/hopper-v4/reproduce.sh [eval|record|report|all|cost]
 #   bash docs/results/hopper-v4/reproduce.sh eval <setting>...   # only these recorded settings, e.g. the
-#        ones a session just trained: each job of an evaluated setting still starts Python, Hydra and its
-#        sweep summary (minutes on busy cores) only to find its runs done
+#        ones a session just trained (a job of an evaluated setting finds its runs done from the files,
+#        without importing torch, in a few seconds)
 # Training is train.sh (one seed-stacked job per setting and seed group, recorded as it ends: DESIGN.md).
 # Everything here reads the record in git, so it runs on a fresh clone. Every evaluation job resumes: rerun
 # the same command after an interruption (a job whose grid.json answers the same grid is skipped, and one
