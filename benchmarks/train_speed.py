@@ -189,6 +189,11 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     args.override = [*SUITE_OVERRIDES.get(args.suite, []), *args.override]
+    batch = compose_config(list(args.override)).optim.batch_size
+    if args.warmup < batch:  # the cases would time frames at which nothing learns yet
+        parser.error(
+            f"--warmup {args.warmup} is below the batch size ({batch}): warm up at least {batch} frames."
+        )
     base_names = SUITES[args.suite] if args.suite else args.cases.split(",")
     unknown = [n for n in base_names if parse_case(n)[0] != "floor" and parse_case(n)[0] not in CASES]
     if unknown:

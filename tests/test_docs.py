@@ -91,9 +91,11 @@ def test_the_config_reference_lists_every_key_of_the_schema(site):
             assert f"algo.{field.name}" in page
     for key in ("alpha", "seeds", "compile", "checkpoint"):
         assert f" {key} " in page
-    # run.py's default where conf/ differs from the schema: the LayerNorm critic
+    # run.py's default where conf/ differs from the schema (the field's settings), "same" where it does not
+    row = re.search(r"env\.reward_scale float (\S+) (\S+)", page)
+    assert row and row.groups() == ("0.01", "1.0"), row and row.groups()
     row = re.search(r"network\.critic_layer_norm bool (\S+) (\S+)", page)
-    assert row and row.groups() == ("false", "true"), row and row.groups()
+    assert row and row.groups() == ("false", "same"), row and row.groups()
     assert "+preset=tessler" in page and "env=Hopper-v4" in page  # the config groups
 
 
@@ -213,7 +215,7 @@ def test_benchmark_commands_run(tmp_path):
     out = tmp_path / "speed.json"
     cases = "ddpg,ar_1_extra,ear,floor"
     cmd = [sys.executable, "benchmarks/train_speed.py", "--env", "Pendulum-v1", "--frames-per-round", "50",
-           "--rounds", "1", "--warmup", "100", "--cases", cases, "--out", str(out)]  # fmt: skip
+           "--rounds", "1", "--warmup", "300", "--cases", cases, "--out", str(out)]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = {r["case"]: r for r in json.loads(out.read_text())["rows"]}

@@ -383,10 +383,9 @@ def test_a_summary_is_rebuilt_only_when_its_jobs_files_change(tmp_path):
     first = write_summary(tmp_path)
     files = {p: p.stat().st_mtime_ns for p in tmp_path.glob("summary.*")}
     (job / ".hydra" / "overrides.yaml").write_text("- seed=0\n")  # Hydra rewrites it on every rerun
-    assert (
-        write_summary(tmp_path) == first
-        and {p: p.stat().st_mtime_ns for p in tmp_path.glob("summary.*")} == files
-    )
+    again = write_summary(tmp_path)  # the files' payload (a one-seed interval is NaN, never equal to itself)
+    assert json.dumps(again) == json.dumps(first, default=float)
+    assert {p: p.stat().st_mtime_ns for p in tmp_path.glob("summary.*")} == files
     (job / "result.json").write_text(json.dumps({**result, "final_eval_return": 13.0}))  # a job that changed
     assert write_summary(tmp_path)["by_algorithm"][0]["return_mean"] == 13.0
     assert (

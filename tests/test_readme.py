@@ -130,3 +130,29 @@ def test_readmes_reference_parity_prose_is_the_generated_curves():
     last = next(r for r in table if r["algo"] == "td3" and r["frames"] == 300_000)
     assert all(0.8 <= last[side]["q_bias_ratio_median"] <= 1.2 for side in ("project", "sb3"))
     assert last["welch_p"] > 0.05  # "within noise"
+
+
+def test_benchmarks_readmes_cost_table_and_its_prose_are_the_jsons():
+    """benchmarks/README.md's table at today's defaults is results_hopper_cpu.json's, and its prose's
+    ratios are the two JSONs' (today's defaults against results_hopper_cpu_defaults_v2.json)."""
+    text = (ROOT / "benchmarks" / "README.md").read_text()
+    new = {
+        r["case"]: r
+        for r in json.loads((ROOT / "benchmarks" / "results_hopper_cpu.json").read_text())["rows"]
+    }
+    old = json.loads((ROOT / "benchmarks" / "results_hopper_cpu_defaults_v2.json").read_text())["rows"]
+    old = {r["case"]: r for r in old}
+    for r in new.values():
+        cells = f"| {r['sec_per_1k_median']:.2f} ({r['sec_per_1k_min']:.2f}–{r['sec_per_1k_max']:.2f}) | "
+        assert cells + f"{r['ratio_to_ar_1_extra']:.2f} | {r['ratio_to_ddpg']:.2f} |" in text, r["case"]
+    ratios = [new[c]["sec_per_1k_median"] / old[c]["sec_per_1k_median"] for c in old if c != "floor"]
+    prose = " ".join(text.split())
+    assert f"{min(ratios):.2f}× to {max(ratios):.2f}× as much per step" in prose
+    floor = new["floor"]["sec_per_1k_median"] / old["floor"]["sec_per_1k_median"]
+    assert f"the hand-written floor {floor:.2f}×" in prose
+    assert f"DDPG / floor {new['ddpg']['ratio_to_floor']:.2f}" in prose
+    _, hours = main_job_time()
+    assert (
+        f"takes about {round(hours)} h on one core" in prose
+        and f"EAR-DDPG / AR-DDPG 1:1 is {new['ear']['ratio_to_ar_1_extra']:.2f}" in prose
+    )

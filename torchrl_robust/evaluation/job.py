@@ -139,6 +139,17 @@ def _reusable(out_dir: Path, checkpoint: str, request: dict) -> dict[str, tuple[
     return reusable
 
 
+def evaluate_grid(run_dir: Path, **grid: Any) -> dict[str, Any]:
+    """:func:`~torchrl_robust.evaluation.grid.evaluate_grid`, imported on first use.
+
+    torch, TorchRL and the envs are imported only for a run to evaluate: a rerun that finds every
+    run done reads files only.
+    """
+    from torchrl_robust.evaluation.grid import evaluate_grid as evaluate
+
+    return evaluate(run_dir, **grid)
+
+
 def _read_progress(out_dir: Path) -> dict[str, Any] | None:
     try:
         return json.loads((out_dir / PROGRESS_FILE).read_text())
@@ -265,9 +276,6 @@ def _run_grid_job(cfg: Config, out_dir: Path) -> dict[str, Any]:
             unchanged &= final  # a run from the progress file is not in grid.json yet
             continue
         unchanged = False
-        # torch, TorchRL and the envs only now: a rerun that finds every run done needs none of them
-        from torchrl_robust.evaluation.grid import evaluate_grid
-
         started = time.perf_counter()
         try:
             entry = evaluate_grid(

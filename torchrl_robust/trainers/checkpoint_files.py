@@ -35,8 +35,11 @@ __all__ = [
 
 #: The checkpoint format written (older ones are refused with the converter to run, ``--upgrade``).
 FORMAT_VERSION = 2
+#: A checkpoint folder's list of its files with their sizes and SHA-256, written last.
 MANIFEST = "manifest.json"
+#: The networks, optimisers, run state and RNG states of a checkpoint.
 STATE_FILE = "state.pt"
+#: The filled rows of the replay buffer (resumes need it; a record's slim checkpoints have none).
 BUFFER_FILE = "buffer.pt"
 UPGRADE_COMMAND = "python -m torchrl_robust.trainers.checkpoint --upgrade <run dir>"
 _NAME = re.compile(r"^checkpoint-(\d+)(?:-r(\d+))?$")
@@ -55,6 +58,7 @@ class CheckpointWarning(UserWarning):
     """
 
 
+#: A training run's result, written last: a run is complete when it says so.
 RESULT_FILE = "result.json"
 
 
