@@ -306,3 +306,138 @@ def test_committed_second_edition_report_is_what_its_record_gives(tmp_path):
         fresh = json.loads((fresh_dir / "results.json").read_text())
         assert fresh["plots"] == [] and committed["plots"]  # the committed report has its figures
         assert {**fresh, "plots": committed["plots"]} == committed
+
+
+def test_second_edition_readme_prose_numbers_are_the_reports():
+    """The front page's sentences state what results.json, author/results.json and the record give."""
+    import statistics
+
+    from torchrl_robust.evaluation.analysis import GAIT_MIN_LENGTH, GAIT_MIN_RETURN_PER_STEP, gait_of
+
+    study = ROOT / "docs" / "results" / "hopper-v4"
+    results = json.loads((study / "results.json").read_text())
+    author = json.loads((study / "author" / "results.json").read_text())
+    text = " ".join((study / "README.md").read_text().split())
+
+    def runs(label):  # seed, scores, gait, checks of each run of one label, by seed
+        keys = sorted(
+            (k for k in results["scores"] if k.split("|")[0] == label), key=lambda k: int(k.split("=")[1])
+        )
+        return [
+            (int(k.split("=")[1]), results["scores"][k], results["nominal_gait"][k], results["run_checks"][k])
+            for k in keys
+        ]
+
+    def span(values, fmt=".0f"):
+        return f"{min(values):{fmt}}-{max(values):{fmt}}"
+
+    for gait in results["nominal_gait"].values():  # the gait field is the study's rule
+        assert gait["gait"] == gait_of(gait)
+    rule = f"a mean nominal episode of {GAIT_MIN_LENGTH} steps or more at over {GAIT_MIN_RETURN_PER_STEP:.0f}"
+    assert f"{rule} per step" in text
+    # EAR-DDPG's hoppers: their nominal returns, the DDPG family's best
+    ear_ddpg = runs("EAR-DDPG")
+    hops = [r for r in ear_ddpg if r[2]["gait"] == "hops"]
+    assert (
+        f"{len(hops)} hop (nominal {hops[0][1]['nominal']:.0f} and {hops[1][1]['nominal']:.0f}, the" in text
+    )
+    ddpg_family = [r for lb in ("DDPG", "AR-DDPG (10:1)", "AR-DDPG (1:1)", "EAR-DDPG") for r in runs(lb)]
+    best = sorted((r[1]["nominal"] for r in ddpg_family), reverse=True)[:2]
+    assert sorted(r[1]["nominal"] for r in hops) == sorted(best)  # "the DDPG family's best"
+    # TD3: how its runs move, how many hop and fall, and what the attacks take off them
+    td3 = runs("TD3")
+    td3_hops = [r for r in td3 if r[2]["gait"] == "hops"]
+    td3_falls = [r for r in td3 if r[2]["gait"] == "falls"]
+    ((seed, scores, _, checks),) = td3_hops
+    assert (
+        f"TD3's {len(td3)} runs all move at {span([r[2]['return_per_step'] for r in td3], '.1f')} per step"
+        in text
+    )
+    assert (
+        f"1 hops (seed {seed}, nominal {scores['nominal']:.0f}) and {len(td3_falls)} fall after "
+        f"{span([r[2]['episode_length'] for r in td3_falls])} steps" in text
+    )
+    assert (
+        f"{checks['attack_drop']:.0f} (own critic) and {checks['judge_attack_drop']:.0f} (judge) off the one "
+        "that hops" in text
+    )
+    # EAR-TD3's hoppers: their nominal ranks in the TD3 family, grid means, and the attacks' drops
+    td3_family = [r for lb in ("TD3", "AR-TD3 (1:1)", "EAR-TD3") for r in runs(lb)]
+    ranked = sorted((r[1]["nominal"] for r in td3_family), reverse=True)
+    ear_td3 = runs("EAR-TD3")
+    hoppers = sorted((r for r in ear_td3 if r[2]["gait"] == "hops"), key=lambda r: -r[1]["nominal"])
+    fallers = [r for r in ear_td3 if r[2]["gait"] == "falls"]
+    ranks = [ranked.index(r[1]["nominal"]) + 1 for r in hoppers]
+    noms = [r[1]["nominal"] for r in hoppers]
+    assert ranks[:2] == [1, 2] and all(4 <= k <= 20 for k in ranks[2:])  # "two highest", then "...th"
+    assert (
+        f"have the TD3 family's two highest nominal returns ({noms[0]:.0f} and {noms[1]:.0f}) and rank "
+        f"{ranks[2]}th ({noms[2]:.0f}) and {ranks[3]}th ({noms[3]:.0f}) of its {len(td3_family)} runs" in text
+    )
+    assert (
+        f"grid means ({span([r[1]['grid_mean'] for r in hoppers])}) are close to its fallers' "
+        f"({span([r[1]['grid_mean'] for r in fallers])})" in text
+    )
+    own, judge = [r[3]["attack_drop"] for r in hoppers], [r[3]["judge_attack_drop"] for r in hoppers]
+    assert f"off its 4 hoppers {span(own)} (own) and {span(judge)} (judge)" in text
+    more = sum(j > o for o, j in zip(own, judge))
+    assert f"the judge more than their own critic on {more} of the {len(hoppers)}" in text
+    assert f"(Q / MC {span([r[3]['judge_q_bias_ratio'] for r in hoppers], '.2f')} on their states)" in text
+    # the other robust-trained hoppers gain under the judge's attack
+    assert all(r[3]["judge_attack_drop"] < 0 for r in hops)
+    assert (
+        f"(drops {hops[0][3]['judge_attack_drop']:.0f} and {hops[1][3]['judge_attack_drop']:.0f}; the "
+        f"judge's Q / MC on their states {hops[0][3]['judge_q_bias_ratio']:.2f} and "
+        f"{hops[1][3]['judge_q_bias_ratio']:.2f}" in text
+    )
+    medians = [
+        statistics.median(r[3]["judge_q_bias_ratio"] for r in runs(lb))
+        for lb in ("DDPG", "AR-DDPG (10:1)", "AR-DDPG (1:1)", "EAR-DDPG")
+    ]
+    assert f"against its median {span(medians, '.1f')} on the DDPG family's" in text
+    ((seed, _, _, checks),) = [r for r in runs("AR-TD3 (1:1)") if r[2]["gait"] == "hops"]
+    assert checks["judge_attack_drop"] < 0 < checks["attack_drop"]
+    assert (
+        f"AR-TD3(1:1)'s one (seed {seed}) gains {-checks['judge_attack_drop']:.0f} under it, though its own "
+        f"critic's attack takes {checks['attack_drop']:.0f} off it" in text
+    )
+    # the author critics' calibration, and the author runs' training time in the record
+    ear_q = author["run_checks"]["EAR-DDPG|seed=0"]["q_bias_ratio"]
+    ar_q = author["run_checks"]["AR-DDPG (1:1)|seed=0"]["q_bias_ratio"]
+    assert abs(ear_q - 1) < 0.5 < ar_q - 1  # near calibrated, and overestimating
+    assert (
+        f"EAR-DDPG's author critic is near calibrated (Q / MC {ear_q:.2f}), "
+        f"AR-DDPG(1:1)'s overestimates ({ar_q:.2f})" in text
+    )
+    hours = {}
+    for setting in ("ar_ddpg_1_author", "ear_ddpg_author"):
+        run = json.loads(
+            (study / "record" / "author" / "train" / setting / "seed-0" / "result.json").read_text()
+        )
+        assert run["total_frames"] == 500_000
+        hours[setting] = run["train_time_s"] / 3600
+    assert (
+        f"took {hours['ar_ddpg_1_author']:.2f} h (AR-DDPG(1:1)) and "
+        f"{hours['ear_ddpg_author']:.2f} h (EAR-DDPG) of training" in text
+    )
+    # two judges trained, one per family; by the rule the TD3 family's attacks every run, authors' included
+    judges = study / "record" / "judges" / "train"
+    assert sorted(p.name for p in judges.iterdir() if p.is_dir()) == ["judge_ddpg", "judge_td3"]
+    chosen = _choose_judges().choose(judges)
+    assert chosen["ddpg"] == chosen["td3"] == judges / "judge_td3" / "seed-100"
+    used = {c["judge"] for report in (results, author) for c in report["run_checks"].values()}
+    assert used == {"docs/results/hopper-v4/record/judges/train/judge_td3/seed-100"}
+    assert (
+        "two judge critics, one per family; by DESIGN.md's judge rule "
+        "the TD3 family's judge attacks every run" in text
+    )
+    # under-trained against the field: the front page's reference numbers, and this study's gait counts
+    front = " ".join((ROOT / "README.md").read_text().split())
+    field = re.search(r"the TD3 paper's own curves reach .+? at 1M", front).group(0)
+    assert field in text
+    gaits = [g["gait"] for g in results["nominal_gait"].values()]
+    assert (
+        f"Of this study's {len(gaits)} policies, {gaits.count('stands')} stand (about 1 per step, the alive "
+        f"bonus, so about 1000 an episode) and {gaits.count('falls')} fall; {gaits.count('hops')} hop."
+        in text
+    )
