@@ -148,28 +148,35 @@ def gait(row: dict) -> str:
 # ---------------------------------------------------------------------------------------------- SB3
 
 
-def train_sb3(algo: str, seed: int, frames: int) -> dict:
-    """Stable-Baselines3's TD3 / DDPG at ``SETTINGS``, evaluated every ``eval_every`` frames."""
+def make_sb3(algo: str, env: gym.Env, seed: int, learning_starts: int = SETTINGS["random_frames"]):
+    """Stable-Baselines3's ``TD3`` / ``DDPG`` on ``env`` at ``SETTINGS`` (also train_speed.py's SB3 cases)."""
     from stable_baselines3 import DDPG, TD3
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.noise import NormalActionNoise
 
-    s = SETTINGS
-    env, eval_env = gym.make(ENV), gym.make(ENV)
-    n = env.action_space.shape[0]
+    s, n = SETTINGS, env.action_space.shape[0]
     kwargs = {
-        "learning_rate": s["lr"], "buffer_size": s["buffer_size"], "learning_starts": s["random_frames"],
+        "learning_rate": s["lr"], "buffer_size": s["buffer_size"], "learning_starts": learning_starts,
         "batch_size": s["batch_size"], "tau": s["tau"], "gamma": s["gamma"], "train_freq": 1,
         "gradient_steps": 1, "action_noise": NormalActionNoise(np.zeros(n), s["sigma"] * np.ones(n)),
         "policy_kwargs": {"net_arch": list(s["cells"])}, "seed": seed, "device": "cpu", "verbose": 0,
     }  # fmt: skip
     if algo == "td3":
-        model = TD3(
+        return TD3(
             "MlpPolicy", env, policy_delay=s["policy_delay"], target_policy_noise=s["policy_noise"],
             target_noise_clip=s["noise_clip"], **kwargs,
         )  # fmt: skip
-    else:
-        model = DDPG("MlpPolicy", env, **kwargs)
+    if algo == "ddpg":
+        return DDPG("MlpPolicy", env, **kwargs)
+    raise ValueError(f"algo {algo!r}: Stable-Baselines3's side is td3 or ddpg.")
+
+
+def train_sb3(algo: str, seed: int, frames: int) -> dict:
+    """Stable-Baselines3's TD3 / DDPG at ``SETTINGS``, evaluated every ``eval_every`` frames."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    s = SETTINGS
+    env, eval_env = gym.make(ENV), gym.make(ENV)
+    model = make_sb3(algo, env, seed)
     curve: list[dict] = []
     started = time.perf_counter()
     eval_time = [0.0]

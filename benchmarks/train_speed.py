@@ -65,6 +65,9 @@ CASES = {
     "ar_sac_1": ["algo=ar_sac", "algo.update_ratio=1", "algo.schedule=extra"],
     "ear_sac": ["algo=ear_sac", "algo.search=exhaustive"],
 }
+# Stable-Baselines3's TD3 / DDPG at the field's settings (reference_parity.SETTINGS, run.py's defaults), the
+# `reference` extra: the peer the project's TD3 / DDPG cases are compared with (ratio_to_sb3)
+SB3_CASES = ("sb3_td3", "sb3_ddpg")
 # the cases of the Hopper-v4 study's training settings (docs/results/hopper-v4/train.sh: ddpg,
 # ar_ddpg_10, ar_ddpg_1, ear_ddpg, td3, ar_td3_1, ear_td3, in that order)
 STUDY_CASES = ("ddpg", "ar_10_extra", "ar_1_extra", "ear", "td3", "ar_td3_1", "ear_td3")
@@ -111,6 +114,50 @@ def _twin(reference: str, case: str) -> str:
     """``reference`` at the size, seeds and mode of ``case``: ``ddpg@64-64/s8`` for ``ear@64-64/s8``."""
     kind = re.match(r"[a-z0-9_]+", case).group(0)
     return reference + case[len(kind) :]
+
+
+def _sb3_twin(case: str) -> str | None:
+    """The SB3 case a project case is compared with: ``sb3_td3`` (TD3 family) or ``sb3_ddpg`` (DDPG's)."""
+    kind, cells, seeds = parse_case(case.partition("+")[0])
+    if cells or seeds or kind in SB3_CASES or kind == "floor" or "sac" in kind:
+        return None  # SB3's cases run at its own settings, one seed, uncompiled
+    return "sb3_td3" if "td3" in kind else "sb3_ddpg"
+
+
+class SB3Case:
+    """Stable-Baselines3's TD3 or DDPG at the field's settings, advanced and timed as a trainer case is.
+
+    One gradient step after every frame (``train_freq=1``); ``advance`` continues ``learn`` and
+    returns its seconds and those spent in SB3's ``train`` (its update). Needs the ``reference`` extra.
+    """
+
+    def __init__(self, kind: str, args) -> None:
+        import gymnasium as gym
+        from reference_parity import make_sb3
+
+        self.model = make_sb3(
+            kind.removeprefix("sb3_"), gym.make(args.env), seed=0, learning_starts=args.warmup
+        )
+        self.label = f"Stable-Baselines3 {kind.removeprefix('sb3_').upper()}"
+        self.update_s = 0.0
+        train = self.model.train
+
+        def timed_train(*a, **kw):
+            started = time.perf_counter()
+            train(*a, **kw)
+            self.update_s += time.perf_counter() - started
+
+        self.model.train = timed_train
+        self.model.learn(args.warmup + 50)  # the warm-up and the first updates, untimed, as the others'
+
+    def advance(self, frames: int) -> tuple[float, float]:
+        """``frames`` more env steps with one update each; returns (seconds, update seconds)."""
+        started, update = time.perf_counter(), self.update_s
+        self.model.learn(frames, reset_num_timesteps=False)
+        return time.perf_counter() - started, self.update_s - update
+
+    def close(self) -> None:
+        self.model.get_env().close()
 
 
 class TrainerCase:
@@ -195,9 +242,16 @@ def main() -> None:
             f"--warmup {args.warmup} is below the batch size ({batch}): warm up at least {batch} frames."
         )
     base_names = SUITES[args.suite] if args.suite else args.cases.split(",")
-    unknown = [n for n in base_names if parse_case(n)[0] != "floor" and parse_case(n)[0] not in CASES]
+    known = {*CASES, "floor", *SB3_CASES}
+    unknown = [n for n in base_names if parse_case(n)[0] not in known]
     if unknown:
-        parser.error(f"unknown case(s) {unknown}; choose from {[*CASES, 'floor']}")
+        parser.error(f"unknown case(s) {unknown}; choose from {[*CASES, 'floor', *SB3_CASES]}")
+    if sized := [n for n in base_names if parse_case(n)[0] in SB3_CASES and n not in SB3_CASES]:
+        parser.error(
+            f"{sized}: Stable-Baselines3's cases run at the field's settings only (no @size, /seeds)"
+        )
+    if args.override and any(parse_case(n)[0] in SB3_CASES for n in base_names):
+        parser.error("--override changes the project's cases only: the SB3 cases would no longer match them")
     compiled = args.compile != "none"
     names = [v for n in base_names for v in ([n, f"{n}+compiled"] if compiled else [n])]
     work = Path(tempfile.mkdtemp(prefix="train_speed_"))
@@ -206,7 +260,11 @@ def main() -> None:
         base, _, twin = name.partition("+")
         mode = args.compile if twin else "none"
         kind, cells, seeds = parse_case(base)
-        if kind == "floor":
+        if kind in SB3_CASES:
+            if twin:
+                parser.error("--compile: Stable-Baselines3's cases have no compiled twin")
+            cases[name] = SB3Case(kind, args)
+        elif kind == "floor":
             # the trainer's settings (the defaults with --override), at the case's size
             cases[name] = HandwrittenDDPG(
                 args.env,
@@ -259,6 +317,7 @@ def main() -> None:
                 if (ar := _twin("ar_1_extra", n)) in median
                 else None,
                 "ratio_to_ddpg": median[n] / median[dd] if (dd := _twin("ddpg", n)) in median else None,
+                "ratio_to_sb3": median[n] / median[sb] if (sb := _sb3_twin(n)) in median else None,
                 "update_share": statistics.median(update_share[n]),
                 "ratio_to_eager": median[n] / median[n.partition("+")[0]] if "+" in n else None,
             }
@@ -283,6 +342,7 @@ def main() -> None:
     )
     print(
         f"{'case':22s} {'s/1k med':>9s} {'range':>15s} {'/AR1:1':>7s} {'/DDPG':>7s} {'/floor':>7s}"
+        f" {'/SB3':>7s}"
         f" {'update':>7s} {'seed-steps/s':>12s} {'gain':>6s}" + (f" {'/eager':>7s}" if compiled else "")
     )
 
@@ -294,7 +354,7 @@ def main() -> None:
             f"{r['case']:22s} {r['sec_per_1k_median']:9.2f} "
             f"{r['sec_per_1k_min']:7.2f}-{r['sec_per_1k_max']:<7.2f}"
             f" {fmt(r['ratio_to_ar_1_extra']):>7s} {fmt(r['ratio_to_ddpg']):>7s}"
-            f" {fmt(r['ratio_to_floor']):>7s}"
+            f" {fmt(r['ratio_to_floor']):>7s} {fmt(r['ratio_to_sb3']):>7s}"
             f" {r['update_share']:7.0%} {r['seed_steps_per_s']:12.0f} {fmt(r['gain_over_single_seed']):>6s}"
             + (f" {fmt(r['ratio_to_eager']):>7s}" if compiled else "")
         )

@@ -213,18 +213,23 @@ def test_benchmark_commands_run(tmp_path):
     assert len(_table_commands("python benchmarks/")) == 3
     env = {**os.environ, "WANDB_MODE": "disabled"}
     out = tmp_path / "speed.json"
-    cases = "ddpg,ar_1_extra,ear,floor"
+    cases = "ddpg,ar_1_extra,ear,floor,sb3_ddpg"  # sb3_ddpg: Stable-Baselines3's DDPG (the reference extra)
     cmd = [sys.executable, "benchmarks/train_speed.py", "--env", "Pendulum-v1", "--frames-per-round", "50",
            "--rounds", "1", "--warmup", "300", "--cases", cases, "--out", str(out)]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = {r["case"]: r for r in json.loads(out.read_text())["rows"]}
+    assert set(rows) == {*cases.split(",")} and rows["ar_1_extra"]["ratio_to_ar_1_extra"] == 1
+    # the DDPG family beside SB3's DDPG, timed in the same rounds
+    sb3 = rows["sb3_ddpg"]["sec_per_1k_median"]
     assert (
-        set(rows) == {"ddpg", "ar_1_extra", "ear", "floor"} and rows["ar_1_extra"]["ratio_to_ar_1_extra"] == 1
+        rows["ddpg"]["ratio_to_sb3"] == rows["ddpg"]["sec_per_1k_median"] / sb3
+        and rows["ear"]["ratio_to_sb3"]
     )
+    assert rows["floor"]["ratio_to_sb3"] is None and 0 < rows["sb3_ddpg"]["update_share"] < 1
     # each case names its algorithm as the report does, so a study report can pair it with its runs
-    assert [rows[c]["label"] for c in ("ddpg", "ar_1_extra", "ear", "floor")] == [
-        "DDPG", "AR-DDPG (1:1)", "EAR-DDPG", None]  # fmt: skip
+    assert [rows[c]["label"] for c in ("ddpg", "ar_1_extra", "ear", "floor", "sb3_ddpg")] == [
+        "DDPG", "AR-DDPG (1:1)", "EAR-DDPG", None, "Stable-Baselines3 DDPG"]  # fmt: skip
     cost = {c["label"]: c for c in same_vm_cost(json.loads(out.read_text()), "AR-DDPG (1:1)")}
     assert cost["AR-DDPG (1:1)"]["ratio_median"] == 1 and cost["EAR-DDPG"]["ratio_median"] > 0
     out = tmp_path / "vertex.json"
