@@ -156,3 +156,25 @@ def test_benchmarks_readmes_cost_table_and_its_prose_are_the_jsons():
         f"takes about {round(hours)} h on one core" in prose
         and f"EAR-DDPG / AR-DDPG 1:1 is {new['ear']['ratio_to_ar_1_extra']:.2f}" in prose
     )
+
+
+def test_benchmarks_readmes_sb3_table_and_its_prose_are_the_json():
+    """benchmarks/README.md's side-by-side with Stable-Baselines3 is results_sb3_hopper_cpu.json's."""
+    text = (ROOT / "benchmarks" / "README.md").read_text()
+    rows = json.loads((ROOT / "benchmarks" / "results_sb3_hopper_cpu.json").read_text())["rows"]
+    rows = {r["case"]: r for r in rows}
+    for r in rows.values():
+        sb3 = f"{r['ratio_to_sb3']:.2f}" if r["ratio_to_sb3"] else "–"
+        cells = (
+            f"| {r['sec_per_1k_median']:.2f} ({r['sec_per_1k_min']:.2f}–{r['sec_per_1k_max']:.2f}) | {sb3} |"
+        )
+        assert cells in text, r["case"]
+    prose = " ".join(text.split())
+    assert f"DDPG is at SB3's speed ({rows['ddpg']['ratio_to_sb3']:.2f}×)" in prose
+    assert f"TD3 is {rows['td3']['ratio_to_sb3']:.2f}× SB3's TD3" in prose
+    sb3 = rows["sb3_td3"]["sec_per_1k_median"] / rows["sb3_ddpg"]["sec_per_1k_median"]
+    own = rows["td3"]["sec_per_1k_median"] / rows["ddpg"]["sec_per_1k_median"]
+    assert f"SB3's TD3 costs {sb3:.2f}× its DDPG, the project's {own:.2f}× its own" in prose
+    defaults = json.loads((ROOT / "benchmarks" / "results_hopper_cpu.json").read_text())["rows"]
+    ddpg = next(r for r in defaults if r["case"] == "ddpg")["sec_per_1k_median"]
+    assert f"DDPG {rows['ddpg']['sec_per_1k_median']:.2f} here against {ddpg:.2f} there" in prose
