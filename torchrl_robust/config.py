@@ -168,7 +168,7 @@ class AlgoConfig:
             >>> DDPGConfig.label_of({"algo": "ddpg"})
             'DDPG'
         """
-        return cls.display_name
+        return cls.display_name or str(info["algo"])  # a schema without a display name: the algo's name
 
 
 @dataclass

@@ -68,8 +68,10 @@ class Algorithm:
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
-        if "config_class" in cls.__dict__:
-            cls.display_name = cls.config_class.display_name
+        if (
+            "config_class" in cls.__dict__
+        ):  # the schema names the algorithm (its name where it has no display name)
+            cls.display_name = cls.config_class.display_name or cls.name
 
     def __init__(self, cfg: AlgoConfig | None = None) -> None:
         cfg = self.config_class() if cfg is None else cfg
