@@ -31,7 +31,10 @@ from torchrl_robust.evaluation.sweep import EvaluationWarning
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = Path("docs") / "results" / "hopper-v4-v1"  # the first edition
-TINY = [*tiny_run(), "logger=csv", "hydra/launcher=local"]
+# each multirun's jobs in its own process, not joblib workers that import torch again, and no sweep figures:
+# the launchers and the sweep figures have their own tests (test_evaluation.py); here the report reads sweeps
+QUICK = ["hydra/launcher=basic", "hydra.callbacks.summary.plots=false"]
+TINY = [*tiny_run(), "logger=csv", *QUICK]
 
 
 def _run(*args):
@@ -47,7 +50,7 @@ def _run(*args):
 def study(tmp_path_factory):
     root = tmp_path_factory.mktemp("study")
     _run("run.py", "-m", "algo=ddpg,ear_ddpg", "seed=0,1", *TINY, f"hydra.sweep.dir={root / 'train'}")
-    common = ["grid.episodes=2", "grid.workers=1", f"checkpoint={root / 'train'}"]
+    common = ["grid.episodes=2", "grid.workers=1", f"checkpoint={root / 'train'}", *QUICK]
     _run("run.py", "-m", "+sweep=mass_friction", "grid.masses=[0.5,1.0]", "grid.frictions=[1.0,1.5]",
          *common, f"hydra.sweep.dir={root / 'grid'}")  # fmt: skip
     _run("run.py", "-m", "+sweep=action_perturbation", "grid.perturbations=[none,vertex:0.1]",
