@@ -101,7 +101,8 @@ def test_readmes_reference_parity_prose_is_the_generated_curves():
     runs = json.loads((ROOT / "benchmarks" / "reference_parity" / "results.json").read_text())["runs"]
     curve = {(r["impl"], r["algo"], r["seed"]): r["curve"] for r in runs}
     assert sorted(k for k in curve if k[1] == "td3") == [("project", "td3", 0), ("project", "td3", 1),
-                                                         ("sb3", "td3", 0), ("sb3", "td3", 1)]  # fmt: skip
+                                                         ("sb3", "td3", 0), ("sb3", "td3", 1),
+                                                         ("sb3", "td3", 2)]  # fmt: skip
 
     def first_hop(c):  # the studies' rule, on one evaluation's mean episode
         return next(
@@ -113,8 +114,11 @@ def test_readmes_reference_parity_prose_is_the_generated_curves():
     sb3 = [first_hop(curve[("sb3", "td3", s)]) // 1000 for s in (0, 1)]
     assert (
         "SB3's first evaluation that hops (episodes over 500 steps at over 2 a step) came at "
-        f"{sb3[0]}k and {sb3[1]}k" in text
+        f"{sb3[0]}k and {sb3[1]}k frames (seeds 0 and 1; seed 2 not by 300k" in text
     )
+    assert first_hop(curve[("sb3", "td3", 2)]) is None
+    last = curve[("sb3", "td3", 2)][-1]["episode_length"]
+    assert f"seed 2 not by 300k, ending with episodes of about {round(last, -2):.0f} steps" in text
     assert first_hop(curve[("project", "td3", 0)]) is None
     assert (
         f"the project's at {first_hop(curve[('project', 'td3', 1)]) // 1000}k (seed 1) "
