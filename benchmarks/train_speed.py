@@ -236,7 +236,8 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     args.override = [*SUITE_OVERRIDES.get(args.suite, []), *args.override]
-    batch = compose_config(list(args.override)).optim.batch_size
+    defaults = compose_config(list(args.override))  # what the cases are composed at, before their size
+    batch = defaults.optim.batch_size
     if args.warmup < batch:  # the cases would time frames at which nothing learns yet
         parser.error(
             f"--warmup {args.warmup} is below the batch size ({batch}): warm up at least {batch} frames."
@@ -268,7 +269,7 @@ def main() -> None:
             # the trainer's settings (the defaults with --override), at the case's size
             cases[name] = HandwrittenDDPG(
                 args.env,
-                compose_config(list(args.override)),
+                defaults,
                 device=args.device,
                 compile=mode != "none",
                 warmup=args.warmup,
@@ -334,7 +335,7 @@ def main() -> None:
         "overrides": args.override,
         "compile": args.compile,
         # what the cases were composed at (before their size): a table is only read at the defaults it ran
-        "settings": _settings(compose_config(list(args.override))),
+        "settings": _settings(defaults),
     }
     print(
         f"{args.env} on {meta['device']} ({meta['machine']}, {args.threads} thread(s)), "
