@@ -357,6 +357,8 @@ def summarise(runs: list[dict]) -> dict:
             "ci": [[b[1], b[2]] for b in band],
             "seeds": [r["seed"] for r in rs],
             "wall_s": [r["wall_s"] for r in rs],
+            # a job paused or crowded on purpose says so in its JSON: its wall time is no speed figure
+            "notes": [r.get("note") for r in rs],
         }
     for algo in sorted({a for _, a in groups}):
         for mark in MARKS:
@@ -410,7 +412,10 @@ def markdown(summary: dict, command: str) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "Wall time per run (one torch thread, two runs side by side on a 2-core machine):", ""]
     for name, c in summary["curves"].items():
-        walls = ", ".join(f"seed {s}: {w / 60:.0f} min" for s, w in zip(c["seeds"], c["wall_s"]))
+        walls = ", ".join(
+            f"seed {s}: {w / 60:.0f} min" + (f" ({note})" if note else "")
+            for s, w, note in zip(c["seeds"], c["wall_s"], c.get("notes", [None] * len(c["seeds"])))
+        )
         lines.append(f"- {name}: {walls}")
     lines += ["", "Command:", "", "```bash", command, "```", ""]
     return "\n".join(lines)

@@ -100,9 +100,8 @@ def test_readmes_reference_parity_prose_is_the_generated_curves():
     """The sentences under the table: when each side first hopped, how seed 0 ended, its 100k return."""
     runs = json.loads((ROOT / "benchmarks" / "reference_parity" / "results.json").read_text())["runs"]
     curve = {(r["impl"], r["algo"], r["seed"]): r["curve"] for r in runs}
-    assert sorted(k for k in curve if k[1] == "td3") == [("project", "td3", 0), ("project", "td3", 1),
-                                                         ("sb3", "td3", 0), ("sb3", "td3", 1),
-                                                         ("sb3", "td3", 2)]  # fmt: skip
+    assert sorted(k for k in curve if k[1] == "td3") == [(impl, "td3", s) for impl in ("project", "sb3")
+                                                         for s in (0, 1, 2)]  # fmt: skip
 
     def first_hop(c):  # the studies' rule, on one evaluation's mean episode
         return next(
@@ -120,10 +119,8 @@ def test_readmes_reference_parity_prose_is_the_generated_curves():
     last = curve[("sb3", "td3", 2)][-1]["episode_length"]
     assert f"seed 2 not by 300k, ending with episodes of about {round(last, -2):.0f} steps" in text
     assert first_hop(curve[("project", "td3", 0)]) is None
-    assert (
-        f"the project's at {first_hop(curve[('project', 'td3', 1)]) // 1000}k (seed 1) "
-        "and not by 300k (seed 0" in text
-    )
+    ours = [first_hop(curve[("project", "td3", s)]) // 1000 for s in (2, 1)]
+    assert f"the project's at {ours[0]}k (seed 2) and {ours[1]}k (seed 1) and not by 300k (seed 0" in text
     ours = curve[("project", "td3", 0)]
     assert f"episodes of about {round(ours[-1]['episode_length'], -2):.0f} steps" in text
     assert f"seed-0 return at 100k, {ours[9]['return']:.0f}," in text and ours[9]["frames"] == 100_000
@@ -133,7 +130,14 @@ def test_readmes_reference_parity_prose_is_the_generated_curves():
     ]
     last = next(r for r in table if r["algo"] == "td3" and r["frames"] == 300_000)
     assert all(0.8 <= last[side]["q_bias_ratio_median"] <= 1.2 for side in ("project", "sb3"))
-    assert last["welch_p"] > 0.05  # "within noise"
+    # "inside SB3's interval at every mark and its mean passes 2,000 at 300k; two of three seeds hop on
+    # each side"
+    td3 = [r for r in table if r["algo"] == "td3"]
+    assert len(td3) == 3 and all(r["sb3"]["ci"][0] <= r["project"]["mean"] <= r["sb3"]["ci"][1] for r in td3)
+    assert last["project"]["mean"] > 2000 and last["project"]["hops"] == last["sb3"]["hops"] == 2
+    assert "inside SB3's interval at every mark and its mean passes 2,000 at 300k; two of three seeds hop" in text
+    defaults = " ".join((ROOT / "docs" / "guide" / "defaults.md").read_text().split())
+    assert f"mean {last['project']['mean']:,.0f} at 300k" in defaults and "(3 seeds a side;" in defaults
 
 
 def test_benchmarks_readmes_cost_table_and_its_prose_are_the_jsons():
