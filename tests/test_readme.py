@@ -135,7 +135,7 @@ def test_readmes_reference_parity_prose_is_the_generated_curves():
     td3 = [r for r in table if r["algo"] == "td3"]
     assert len(td3) == 3 and all(r["sb3"]["ci"][0] <= r["project"]["mean"] <= r["sb3"]["ci"][1] for r in td3)
     assert last["project"]["mean"] > 2000 and last["project"]["hops"] == last["sb3"]["hops"] == 2
-    assert "inside SB3's interval at every mark and its mean passes 2,000 at 300k; two of three seeds hop" in text
+    assert "inside SB3's interval at every mark and its mean passes 2,000 at 300k; two of three seeds" in text
     defaults = " ".join((ROOT / "docs" / "guide" / "defaults.md").read_text().split())
     assert f"mean {last['project']['mean']:,.0f} at 300k" in defaults and "(3 seeds a side;" in defaults
 
