@@ -166,6 +166,31 @@ def test_benchmarks_readmes_cost_table_and_its_prose_are_the_jsons():
     )
 
 
+def test_benchmarks_readmes_seed_stacking_table_at_the_defaults_is_the_json():
+    """The seed-stacking table at today's defaults and its prose are results_seeds_defaults_hopper_cpu.json's,
+    measured at today's composed defaults."""
+    text = (ROOT / "benchmarks" / "README.md").read_text()
+    data = json.loads((ROOT / "benchmarks" / "results_seeds_defaults_hopper_cpu.json").read_text())
+    main_job_time()  # results_hopper_cpu.json ran at today's defaults, and this JSON at the same
+    defaults = json.loads((ROOT / "benchmarks" / "results_hopper_cpu.json").read_text())
+    assert data["meta"]["settings"] == defaults["meta"]["settings"]
+    rows = {r["case"]: r for r in data["rows"]}
+    for r in rows.values():
+        gain = f"**{r['gain_over_single_seed']:.2f}**" if r["gain_over_single_seed"] else "–"
+        cells = f"| {r['sec_per_1k_median']:.2f} ({r['sec_per_1k_min']:.2f}–{r['sec_per_1k_max']:.2f}) | "
+        assert cells in text and f"| {r['seed_steps_per_s']:.0f} | {gain} |" in text, r["case"]
+    prose = " ".join(text.split())
+    assert (
+        f"three EAR-DDPG seeds in one process make {rows['ear/s3']['gain_over_single_seed']:.2f}× the "
+        f"seed-steps of one, three AR-DDPG seeds {rows['ar_1_extra/s3']['gain_over_single_seed']:.2f}×"
+    ) in prose
+    old = {r["case"]: r for r in defaults["rows"]}
+    slower = [
+        old[c]["sec_per_1k_median"] / rows[c]["sec_per_1k_median"] for c in ("ear", "ar_1_extra", "floor")
+    ]
+    assert f"ran {min(slower):.2f}–{max(slower):.2f}× slower" in prose
+
+
 def test_benchmarks_readmes_sb3_table_and_its_prose_are_the_json():
     """benchmarks/README.md's side-by-side with Stable-Baselines3 is results_sb3_hopper_cpu.json's."""
     text = (ROOT / "benchmarks" / "README.md").read_text()
