@@ -248,6 +248,33 @@ def test_benchmark_commands_run(tmp_path):
     assert all(math.isfinite(r["return"]) and r["episode_length"] >= 1 for r in parity["rows"])
 
 
+def test_profile_update_splits_a_step_into_parts_that_add_up(tmp_path):
+    """benchmarks/profile_update.py's timers, in process: the parts of a step add up to the step, and a
+    case's overrides reach its trainer (here the twins in one vmap call)."""
+    import argparse
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from profile_update import PARTS, ProjectUpdates, SB3Updates
+    finally:
+        sys.path.pop(0)
+    args = argparse.Namespace(env="Pendulum-v1", device="cpu", threads=1, warmup=300, override=[])
+    project = ProjectUpdates("td3", args, tmp_path / "td3", ["algo.vmap_critics=true"])
+    sb3 = SB3Updates("sb3_td3", args)
+    try:
+        assert project.trainer.loss.deactivate_vmap is False
+        before = project.trainer.state.updates
+        for case in (project, sb3):
+            total, parts = case.run(6)
+            assert set(parts) <= set(PARTS) and parts["backward"] > 0 and parts["adam_critic"] > 0
+            assert parts["other"] >= 0 and math.isclose(sum(parts.values()), total, rel_tol=1e-9)
+        assert project.trainer.state.updates == before + 6
+        assert project.times["loss_actor"] > 0 and project.times["target"] > 0  # the delayed steps ran
+    finally:
+        project.close()
+        sb3.close()
+
+
 def test_the_design_pages_layers_are_the_layer_tests(site):
     """The design page's layer list is read from tests/test_layers.py, the list that test enforces."""
     from test_layers import LAYERS

@@ -191,6 +191,30 @@ def test_benchmarks_readmes_seed_stacking_table_at_the_defaults_is_the_json():
     assert f"ran {min(slower):.2f}–{max(slower):.2f}× slower" in prose
 
 
+def test_benchmarks_readmes_update_profile_tables_are_the_jsons():
+    """The update profile's tables and the TD3 / DDPG ratios under them are the two profile JSONs'."""
+    text = (ROOT / "benchmarks" / "README.md").read_text()
+    parts = ("sample", "loss_value", "loss_actor", "backward", "adam_critic", "adam_actor", "target", "other")
+    rows = {}
+    for name in ("results_profile_update_cpu.json", "results_profile_update_sac_cpu.json"):
+        for r in json.loads((ROOT / "benchmarks" / name).read_text())["rows"]:
+            ratio = f"{r['ratio_to_sb3']:.2f}" if r["ratio_to_sb3"] else "–"
+            cells = f" | {r['ms_per_update']:.2f} | {ratio} | " + " | ".join(
+                f"{r['parts_ms'][p]:.2f}" for p in parts
+            )
+            assert cells + " |" in text, r["case"]
+            rows[r["case"]] = r
+    prose = " ".join(text.split())
+    before = rows["td3:algo.vmap_critics=true"]["ratio_to_sb3"]
+    assert (
+        f"TD3 / SB3 is {rows['td3']['ratio_to_sb3']:.2f} per update after the levers ({before:.2f} before)"
+        in prose
+    )
+    assert f"DDPG {rows['ddpg']['ratio_to_sb3']:.2f}: issue 38's target" in prose
+    drop = 1 - rows["td3"]["ms_per_update"] / rows["td3:algo.vmap_critics=true"]["ms_per_update"]
+    assert f"the two levers together: TD3 −{100 * drop:.1f}%" in prose
+
+
 def test_benchmarks_readmes_sb3_table_and_its_prose_are_the_json():
     """benchmarks/README.md's side-by-side with Stable-Baselines3 is results_sb3_hopper_cpu.json's."""
     text = (ROOT / "benchmarks" / "README.md").read_text()

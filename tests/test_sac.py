@@ -129,6 +129,7 @@ def moved(params) -> bool:
         {"skip_done_states": True},
         {"reduction": "sum"},
         {"loss_function": "smooth_l1", "fixed_alpha": True},
+        {"deactivate_vmap": True},  # the twins in a loop: the CPU default (algo.vmap_critics=null)
     ],
 )
 def test_alpha_zero_is_sacloss_exactly(kind, kwargs):

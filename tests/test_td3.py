@@ -19,7 +19,8 @@ from torchrl_robust import (
     mix_actions,
 )
 from torchrl_robust.algorithms import ARTD3, EARTD3, TD3, DelayedUpdateSchedule, UpdateSchedule, label_of
-from torchrl_robust.config import ARTD3Config, compose_config, validate_config
+from torchrl_robust.algorithms.base import critics_in_a_loop
+from torchrl_robust.config import ARTD3Config, TD3Config, compose_config, validate_config
 from torchrl_robust.trainers.trainer import Trainer, train
 
 N_OBS, N_ACT, B = 5, 3, 24
@@ -92,9 +93,13 @@ def all_vertices():
 # ---------------------------------------------------------------------- α = 0 is TD3
 
 
-def test_alpha_zero_without_adversary_is_td3loss_exactly():
+@pytest.mark.parametrize("deactivate_vmap", [False, True], ids=["vmap", "loop"])
+def test_alpha_zero_without_adversary_is_td3loss_exactly(deactivate_vmap):
+    """Every output and gradient to the bit, with the critics in one vmap call or in a loop (the actor loss
+    then runs Q2 without a graph: the gradient may not change)."""
     actor, critic, _ = nets()
-    kwargs = {"action_spec": SPEC, "loss_function": "l2", "policy_noise": 0.3, "noise_clip": 0.4}
+    kwargs = {"action_spec": SPEC, "loss_function": "l2", "policy_noise": 0.3, "noise_clip": 0.4,
+              "deactivate_vmap": deactivate_vmap}  # fmt: skip
     ref = TD3Loss(actor, critic, **kwargs)
     ours = RobustTD3Loss(actor, critic, adversary=None, alpha=0.0, **kwargs)
     ours.load_state_dict(ref.state_dict())  # the same twin critics and targets
@@ -398,6 +403,17 @@ def test_algorithms_labels_and_noise_scaled_to_the_box():
     torch.testing.assert_close(loss.policy_noise, 0.2 * half)
     torch.testing.assert_close(loss.noise_clip, 0.5 * half)
     assert "policy_noise" in dict(loss.named_buffers())  # moves with the loss
+
+
+@pytest.mark.parametrize(("vmap_critics", "loop"), [(None, True), (True, False), (False, True)])
+def test_vmap_critics_picks_torchrls_vmap_or_loop(vmap_critics, loop):
+    """``algo.vmap_critics``: null is the loop on a CPU (vmap on CUDA), a bool is TorchRL's flag negated."""
+    actor, critic, _ = nets()
+    loss, _ = TD3(TD3Config(vmap_critics=vmap_critics)).make_losses(
+        actor, critic, None, TD3().alpha_schedule(0.0), gamma=0.99
+    )
+    assert loss.deactivate_vmap is loop
+    assert critics_in_a_loop(vmap_critics, critic) is loop
 
 
 @pytest.mark.parametrize(

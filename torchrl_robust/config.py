@@ -256,6 +256,10 @@ class TD3Config(AlgoConfig):
             on the actor's steps only (TorchRL's sota TD3, Fujimoto's code).
         policy_noise: std of the target policy smoothing noise, in half-widths of the box.
         noise_clip: clip of that noise, in half-widths of the box.
+        vmap_critics: evaluate the twin critics in one ``torch.vmap`` call (``true``, TorchRL's
+            default) or in a loop (``false``: TorchRL's ``deactivate_vmap``, the same numbers to
+            rounding). ``null`` (default): vmap on CUDA, the loop elsewhere, where it is faster
+            (about 11% of a TD3 update at 256-256 on one CPU thread, ``benchmarks/profile_update.py``).
     """
 
     name: str = "td3"
@@ -263,6 +267,7 @@ class TD3Config(AlgoConfig):
     policy_delay: int = 2
     policy_noise: float = 0.2
     noise_clip: float = 0.5
+    vmap_critics: bool | None = None
 
 
 @dataclass
@@ -297,6 +302,8 @@ class SACConfig(AlgoConfig):
             ``temperature_init``.
         target_entropy: the entropy target; ``null`` is ``-dim(A)`` (TorchRL's ``"auto"``).
         scale_lb: the policy's smallest pre-tanh standard deviation (TorchRL's sota SAC: 0.1).
+        vmap_critics: the twin critics in one ``torch.vmap`` call or a loop, as
+            ``TD3Config.vmap_critics`` (``null``: vmap on CUDA, the loop elsewhere).
     """
 
     name: str = "sac"
@@ -306,6 +313,7 @@ class SACConfig(AlgoConfig):
     learn_temperature: bool = True
     target_entropy: float | None = None
     scale_lb: float = 0.1
+    vmap_critics: bool | None = None
 
 
 @dataclass

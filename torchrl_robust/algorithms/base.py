@@ -29,6 +29,7 @@ __all__ = [
     "Algorithm",
     "RobustAlgorithm",
     "algorithm_class",
+    "critics_in_a_loop",
     "make_algorithm",
     "register_algorithm",
 ]
@@ -189,6 +190,23 @@ def algorithm_class(name: str) -> type[Algorithm]:
         return ALGORITHMS[str(name)]
     except KeyError:
         raise ValueError(f"algo.name={name!r} is not one of {sorted(ALGORITHMS)}.") from None
+
+
+def critics_in_a_loop(vmap_critics: bool | None, critic: nn.Module) -> bool:
+    """TorchRL's ``deactivate_vmap`` for a twin-critic loss: ``not vmap_critics``, or by the critic's device.
+
+    ``None`` picks the loop everywhere but on CUDA: on a CPU thread, ``torch.vmap`` over two
+    256-256 critics costs more than two plain calls (its batched matmuls and the functorch
+    dispatch), while a GPU runs the batched call as one kernel.
+
+    Examples:
+        >>> critics_in_a_loop(None, nn.Linear(2, 1)), critics_in_a_loop(True, nn.Linear(2, 1))
+        (True, False)
+    """
+    if vmap_critics is not None:
+        return not vmap_critics
+    device = next(critic.parameters()).device
+    return device.type != "cuda"
 
 
 def make_algorithm(cfg: AlgoConfig) -> Algorithm:

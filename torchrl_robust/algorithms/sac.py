@@ -20,7 +20,7 @@ from torchrl.data import Bounded
 from torchrl.objectives import LossModule
 
 from torchrl_robust.algorithms.ar_ddpg import ARDDPG
-from torchrl_robust.algorithms.base import register_algorithm
+from torchrl_robust.algorithms.base import critics_in_a_loop, register_algorithm
 from torchrl_robust.algorithms.ddpg import DDPG
 from torchrl_robust.algorithms.ear_ddpg import EARDDPG
 from torchrl_robust.config import ARSACConfig, EARSACConfig, NetworkConfig, SACConfig
@@ -65,6 +65,7 @@ class _SACFamily:
             alpha_init=cfg.temperature_init,
             fixed_alpha=not cfg.learn_temperature,
             target_entropy="auto" if cfg.target_entropy is None else cfg.target_entropy,
+            deactivate_vmap=critics_in_a_loop(cfg.vmap_critics, critic),
         )
         loss.make_value_estimator(gamma=gamma)
         return loss

@@ -16,7 +16,7 @@ from torch import nn
 from torchrl.objectives import LossModule
 
 from torchrl_robust.algorithms.ar_ddpg import ARDDPG
-from torchrl_robust.algorithms.base import register_algorithm
+from torchrl_robust.algorithms.base import critics_in_a_loop, register_algorithm
 from torchrl_robust.algorithms.ddpg import DDPG
 from torchrl_robust.algorithms.ear_ddpg import EARDDPG
 from torchrl_robust.algorithms.schedule import UpdateSchedule
@@ -94,6 +94,7 @@ class _TD3Family:
             policy_noise=self.cfg.policy_noise * half_width,
             noise_clip=self.cfg.noise_clip * half_width,
             loss_function="l2",  # Fujimoto's MSE (and TorchRL's sota TD3 config), as the DDPG losses
+            deactivate_vmap=critics_in_a_loop(self.cfg.vmap_critics, critic),
         )
         loss.make_value_estimator(gamma=gamma)
         return loss

@@ -415,9 +415,9 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         return tensordict.get(self.tensor_keys.action).detach()
 
     def _critics(self, td: TensorDictBase, params: TensorDictBase) -> torch.Tensor:
-        """Every critic's value, ``(num_qvalue_nets, *batch)``, with stacked ``params``."""
+        """Each stacked critic's value, ``(len(params), *batch)`` (all of them: ``num_qvalue_nets``)."""
         td = td.select(*self.qvalue_network.in_keys, strict=False)
-        td = td.expand(self.num_qvalue_nets, *td.batch_size)
+        td = td.expand(params.batch_size[0], *td.batch_size)
         return self._vmap_qvalue_network00(td, params).get(self.tensor_keys.state_action_value).squeeze(-1)
 
     def _clear_all_weakrefs(self, tensordict: TensorDictBase) -> None:
@@ -440,8 +440,17 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         if self._alpha > 0:
             adversary = self.adversary_action(td)
             td.set(keys.action, mix_actions(td.get(keys.action), adversary, self._alpha))
-        # all critics, as TD3Loss does (its metadata reports them), the loss on Q1 only
-        q = self._critics(td, self._cached_detach_qvalue_network_params)
+        # the loss on Q1 only, as TD3Loss's; the other critics for the metadata TD3Loss reports. In one vmap
+        # call (TD3Loss's default: one batched kernel on a GPU) the backward also runs through them, carrying
+        # zeros; with ``deactivate_vmap`` (a loop, faster on a CPU) they run without a graph instead. Either
+        # way each critic runs as TD3Loss runs it, so the numbers are its own to the bit.
+        params = self._cached_detach_qvalue_network_params
+        if self.deactivate_vmap:
+            with torch.no_grad():
+                others = self._critics(td.detach(), params[1:])
+            q = torch.cat([self._critics(td, params[:1]), others])
+        else:
+            q = self._critics(td, params)
         metadata = {"state_action_value_actor": q.detach()}
         loss_actor = self._reduce_loss(-q[0], tensordict=tensordict, weights=weights)
         self._clear_all_weakrefs(tensordict)
