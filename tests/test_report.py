@@ -223,7 +223,10 @@ def test_report_comparisons_tables_and_plots(study):
     for heading in ("Training cost", "Robustness scores", "Return against body mass", "Action perturbations"):
         assert heading in md
     verdicts = sum(md.count(f"| {v}") for v in ("not significant", "**significant**", "no verdict ("))
-    assert verdicts == len(results["across_seeds"]) + len(results["paired"])
+    assert verdicts == len(results["across_seeds"])  # a verdict across seeds only
+    # the paired conditions are repeated measurements of the same runs: a reading of the interval, no verdict
+    readings = md.count("| excludes 0 (these runs) |") + md.count("| covers 0 |") + md.count("| no reading (")
+    assert readings == len(results["paired"]) and "not that the algorithms do" in md
     for name in ("summary_training.csv", "summary_mass_friction.csv", "summary_action_perturbation.csv",
                  "heatmaps.png", "mass_curves.png", "learning_curves.png"):  # fmt: skip
         assert (out / name).stat().st_size > 0, name

@@ -283,20 +283,30 @@ def _across_seeds(a: StudyAnalysis) -> str:
     )
 
 
+def _paired_reading(c: dict) -> str:
+    # the conditions are repeated measurements of the same trained runs: an interval over them says these
+    # runs differ on these conditions, not that the algorithms do (that is the across-seeds table's test)
+    if c["significant"] is None:
+        return f"no reading ({c['conditions']} conditions)"
+    return "excludes 0 (these runs)" if c["significant"] else "covers 0"
+
+
 def _paired(a: StudyAnalysis) -> str:
     if not a.paired:
         return ""
     rows = [
         [f"{c['first']} − {c['second']}", f"{c['conditions_of']} ({c['conditions']} × {c['unit']})",
-         f"{c['difference']:+.0f}", _interval(c), f"{c['probability_of_improvement']:.2f}", _verdict(c)]
+         f"{c['difference']:+.0f}", _interval(c), f"{c['probability_of_improvement']:.2f}", _paired_reading(c)]
         for c in a.paired
     ]  # fmt: skip
-    header = ["", "conditions", "mean difference", "95% interval", "P(first > second)", "verdict"]
+    header = ["", "conditions", "mean difference", "95% interval", "P(first > second)", "interval"]
     return _section(
         f"{a.subject} minus each baseline, paired over shared test conditions (TorchRL `paired_comparison`)",
         "A condition is a (cell, episode seed) pair where every run kept its episodes, else a cell "
         "(`unit`); each side is the mean over its runs. The interval covers evaluation conditions, "
-        "not training seeds.",
+        "not training seeds: the conditions are repeated measurements of the same trained runs, so an "
+        "interval that excludes 0 says that *these runs* differ on these conditions, not that the "
+        "algorithms do (no verdict is drawn here; the across-seeds comparisons are the test).",
         _table(header, rows),
     )
 
