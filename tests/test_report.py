@@ -469,6 +469,15 @@ def test_planned_comparisons_are_holm_corrected_with_effect_sizes_and_power():
     expected = np.maximum.accumulate(np.minimum(1, raw[order] * np.array([3, 2, 1])))
     assert [grid[i]["p_holm"] for i in order] == pytest.approx(list(expected))
     assert all(c["p_holm"] >= c["p_permutation"] for c in grid)
+    # and Holm over every pair on every score: one family of len(pairs) x len(scores) tests, by hand
+    every = analysis.comparisons
+    assert len(every) == len(pairs) * len({c["metric"] for c in every})
+    raw_all = np.array([c["p_permutation"] for c in every])
+    order = np.argsort(raw_all, kind="stable")
+    steps = np.arange(len(every), 0, -1)
+    expected_all = np.maximum.accumulate(np.minimum(1, raw_all[order] * steps))
+    assert [every[i]["p_holm_all_scores"] for i in order] == pytest.approx(list(expected_all))
+    assert all(c["p_holm_all_scores"] >= c["p_holm"] for c in every)
     by_pair = {(c["first"], c["second"]): c for c in grid}
     assert by_pair[("A", "B")]["significant_holm"] and by_pair[("A", "B")]["g"] > 2  # 500 apart, SD 60
     assert by_pair[("A", "C")]["g_ci_low"] < by_pair[("A", "C")]["g"] < by_pair[("A", "C")]["g_ci_high"]
@@ -490,7 +499,22 @@ def test_planned_comparisons_are_holm_corrected_with_effect_sizes_and_power():
         "6",
         "0",
     ]  # hops/stands/falls
-    assert "Holm-corrected" in md and "IQM" in md
+    assert "Holm-corrected" in md and "IQM" in md and "Holm p (all scores)" in md
+    # an interval that disagrees with its test is marked, and the note says which one the verdict follows
+    from torchrl_robust.evaluation.render import _disagrees
+
+    marked = [c for c in analysis.comparisons if _disagrees(c)]
+    assert md.count(" †") == len(marked) + (1 if marked else 0)
+    odd = {
+        **grid[0],
+        "ci_low": 5.0,
+        "ci_high": 50.0,
+        "p_permutation": 0.087,
+    }  # the second edition's worst cell
+    assert _disagrees(odd) and not _disagrees({**odd, "p_permutation": 0.01})
+    assert not _disagrees({**odd, "ci_low": -5.0}) and _disagrees(
+        {**odd, "ci_low": -5.0, "p_permutation": 0.01}
+    )
     # a planned pair without runs yet still counts in the family: the corrections never get laxer
     partial = analyse_study([], episodes, actions, comparisons=[*pairs, ("A", "D")], reps=50)
     partial_grid = [c for c in partial.comparisons if c["metric"] == "grid_mean"]

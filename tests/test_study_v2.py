@@ -308,6 +308,27 @@ def test_committed_second_edition_report_is_what_its_record_gives(tmp_path):
         assert {**fresh, "plots": committed["plots"]} == committed
 
 
+def test_second_edition_readme_says_where_intervals_and_tests_disagree():
+    """The worst-cell intervals that exclude 0 beside p > 0.05, and Holm over every pair and score."""
+    from torchrl_robust.evaluation.render import _disagrees
+
+    study = ROOT / "docs" / "results" / "hopper-v4"
+    comparisons = json.loads((study / "results.json").read_text())["comparisons"]
+    text = " ".join((study / "README.md").read_text().split())
+    marked = [c for c in comparisons if _disagrees(c)]
+    assert [c["metric"] for c in marked] == ["worst_cell", "worst_cell"]
+    ps = " and ".join(f"{c['p_permutation']:.3f}".rstrip("0") for c in marked)
+    assert f"Both worst-cell intervals above exclude 0 while their permutation p is above 0.05 ({ps})" in text
+    assert all(c["p_permutation"] > 0.05 and (c["ci_low"] > 0 or c["ci_high"] < 0) for c in marked)
+    pairs, scores = (
+        len({(c["first"], c["second"]) for c in comparisons}),
+        len({c["metric"] for c in comparisons}),
+    )
+    assert f"over all {pairs * scores} tests ({pairs} pairs × {scores} scores" in text
+    assert min(c["p_holm_all_scores"] for c in comparisons) == 1.0 and "every p is 1.00" in text
+    assert (study / "results.md").read_text().count(" †") == len(marked) + 1  # the rows and the note
+
+
 def test_second_edition_readme_prose_numbers_are_the_reports():
     """The front page's sentences state what results.json, author/results.json and the record give."""
     import statistics

@@ -503,7 +503,10 @@ def planned_comparisons(
     level, since then no difference at all can pass. ``family`` is the number of planned
     pairs: a pair without runs yet, or without a p-value (one run a side), counts as a test
     that rejects nothing (p = 1), so a partial study's corrections are those of the whole
-    plan, never laxer.
+    plan, never laxer. ``p_holm_all_scores`` is Holm over every planned pair on every score
+    (``len(pairs) × len(metrics)`` tests, the missing ones at p = 1): the family-wise error of
+    any claim on any score held at 5%, for a reader who counts a pair as different when one
+    of its scores is.
 
     ``targets`` sizes a bigger study from this one's spread: for each target difference,
     ``runs_needed`` holds the runs a side it takes to detect it with 80% power
@@ -574,6 +577,13 @@ def planned_comparisons(
                     else []
                 )
         out += rows
+    # across scores too: one family of every pair on every score (the absent ones rejecting nothing)
+    raw = [r["p_permutation"] for r in out]
+    adjusted = holm_adjust(
+        [p if p == p else 1.0 for p in raw] + [1.0] * (len(pairs) * len(metrics) - len(out))
+    )
+    for row, p, p_raw in zip(out, adjusted, raw):
+        row["p_holm_all_scores"] = p if p_raw == p_raw else float("nan")
     return out
 
 

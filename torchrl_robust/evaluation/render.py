@@ -296,7 +296,8 @@ def _paired(a: StudyAnalysis) -> str:
         return ""
     rows = [
         [f"{c['first']} − {c['second']}", f"{c['conditions_of']} ({c['conditions']} × {c['unit']})",
-         f"{c['difference']:+.0f}", _interval(c), f"{c['probability_of_improvement']:.2f}", _paired_reading(c)]
+         f"{c['difference']:+.0f}", _interval(c), f"{c['probability_of_improvement']:.2f}",
+         _paired_reading(c)]
         for c in a.paired
     ]  # fmt: skip
     header = ["", "conditions", "mean difference", "95% interval", "P(first > second)", "interval"]
@@ -328,25 +329,47 @@ def _comparisons(a: StudyAnalysis) -> str:
         if c["g_ci_low"] == c["g_ci_low"]:
             g += f" [{c['g_ci_low']:+.2f}, {c['g_ci_high']:+.2f}]"
         verdict = _verdict({**c, "significant": c["significant_holm"]})
+        interval = _interval(c)
+        if _disagrees(c):
+            interval += " †"
         rows.append(
             [f"{c['first']} − {c['second']}", c["metric"], f"{c['n_first']} vs {c['n_second']}",
-             f"{c['difference']:+.0f} {_interval(c)}", g, _number(c["p_permutation"], ".3f"),
-             _number(c["p_holm"], ".3f"), verdict,
+             f"{c['difference']:+.0f} {interval}", g, _number(c["p_permutation"], ".3f"),
+             _number(c["p_holm"], ".3f"), _number(c.get("p_holm_all_scores", float("nan")), ".3f"), verdict,
              f"{_detectable(c['detectable'])} / {_detectable(c['detectable_holm'])}"]
         )  # fmt: skip
     header = ["", "score", "runs", "difference [bootstrap 95% CI]", "Hedges' g [95% CI]", "permutation p",
-              "Holm p", "verdict (Holm)", "detectable, 80% power (p ≤ 0.05 / Holm strictest)"]  # fmt: skip
+              "Holm p (per score)", "Holm p (all scores)", "verdict (Holm per score)",
+              "detectable, 80% power (p ≤ 0.05 / Holm strictest)"]  # fmt: skip
     note = f" Planned, without runs on both sides yet (in the family as p = 1): {missing}." if missing else ""
+    scores = len({c["metric"] for c in a.comparisons})
+    dagger = (
+        " † marks a bootstrap interval that disagrees with the permutation test (it excludes 0 where p > "
+        "0.05, or covers 0 where p ≤ 0.05): the percentile bootstrap under-covers at these run counts, so "
+        "the verdict follows the test, not the interval."
+        if any(_disagrees(c) for c in a.comparisons)
+        else ""
+    )
     return _section(
         heading,
         f"The family is the {len(a.pairs)} planned pairs, corrected per score (Holm's step-down): a Holm "
-        "p ≤ 0.05 holds the chance of any false claim among one score's pairs at 5%. The last column is "
+        "p ≤ 0.05 holds the chance of any false claim among one score's pairs at 5%, not among all "
+        f"{scores} scores' claims together; the column after it corrects over every pair on every score "
+        f"({len(a.pairs)} × {scores} tests), for a reader who counts a pair as different when any of its "
+        "scores is. The last column is "
         "the smallest difference these run counts would detect with 80% power, from the pair's pooled SD "
         "(two-sided t test); unreachable where the permutation test's smallest possible p at these run "
-        f"counts is above the level.{note}",
+        f"counts is above the level.{dagger}{note}",
         _table(header, rows),
         *_budget(a),
     )
+
+
+def _disagrees(c: dict) -> bool:
+    """The bootstrap interval and the permutation test read the pair differently."""
+    if math.isnan(c["ci_low"]) or c["p_permutation"] != c["p_permutation"]:
+        return False
+    return (not c["ci_low"] <= 0.0 <= c["ci_high"]) != (c["p_permutation"] <= 0.05)
 
 
 def _budget(a: StudyAnalysis) -> list[str]:
