@@ -107,6 +107,33 @@ def test_the_recorded_studies_trained_at_the_defaults_v2_preset(study, pattern, 
         )
 
 
+def test_the_main_job_record_trained_at_todays_defaults():
+    """docs/results/learning/record_main/: each run's config is run.py's defaults plus main_job.sh's own
+    overrides (its budget and evaluation), so the record measures the main job at today's defaults."""
+    record = Path(CONF).parent / "docs" / "results" / "learning" / "record_main"
+    configs = sorted(record.glob("*/seed-*/config.yaml"))
+    assert {p.parent.parent.name for p in configs} == {"ear_ddpg", "ar_ddpg_1"}
+    algo = {"ear_ddpg": ["algo=ear_ddpg"], "ar_ddpg_1": ["algo=ar_ddpg", "algo.update_ratio=1"]}
+    for path in configs:
+        saved = OmegaConf.load(path)
+        seed = int(path.parent.name.removeprefix("seed-"))
+        expected = _compose(*algo[path.parent.parent.name], "env=Hopper-v4", "alpha=0.1", f"seed={seed}")
+        for group in ("algo", "network", "optim", "exploration", "env"):
+            assert OmegaConf.to_container(saved[group]) == OmegaConf.to_container(expected[group]), (
+                path,
+                group,
+            )
+        own = {
+            "total_frames": 300_000,
+            "eval_every": 20_000,
+            "eval_episodes": 10,
+            "checkpoint_every": 100_000,
+        }
+        train = {k: v for k, v in OmegaConf.to_container(saved.train).items() if k not in own}
+        assert train == {k: v for k, v in OmegaConf.to_container(expected.train).items() if k not in own}
+        assert {k: saved.train[k] for k in own} == own, path
+
+
 def test_tessler_preset():
     cfg = _compose("algo=ar_ddpg", "+preset=tessler")
     assert cfg.network.actor_cells == [64, 64] and cfg.algo.schedule == "alternate"

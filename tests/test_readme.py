@@ -140,6 +140,41 @@ def test_readmes_reference_parity_prose_is_the_generated_curves():
     assert f"mean {last['project']['mean']:,.0f} at 300k" in defaults and "(3 seeds a side;" in defaults
 
 
+def test_readmes_main_job_sentence_is_the_record():
+    """The front page's main-job sentence, rebuilt from record_main's result.json and metrics.csv (not
+    from main_job.json, which the learning README's table must equal line for line)."""
+    learning = ROOT / "docs" / "results" / "learning"
+    data = json.loads((learning / "main_job.json").read_text())
+    page = (learning / "README.md").read_text()
+    assert data["markdown"] and all(line in page for line in data["markdown"])
+    text = " ".join((ROOT / "README.md").read_text().split())
+    for setting, label in (("ear_ddpg", "EAR-DDPG"), ("ar_ddpg_1", "AR-DDPG(1:1)")):
+        parts, hops = [], 0
+        runs = sorted((learning / "record_main" / setting).glob("seed-*"), key=lambda p: int(p.name[5:]))
+        assert runs, setting
+        for run in runs:
+            result = json.loads((run / "result.json").read_text())
+            assert result["status"] == "complete" and result["frames"] == 300_000
+            rows = [ln.split(",") for ln in (run / "metrics.csv").read_text().splitlines()[1:]]
+            length = next(
+                float(v) for f, k, v in rows if int(f) == result["frames"] and k == "eval/episode_length"
+            )
+            ret, per_step = result["final_eval_return"], result["final_eval_return"] / length
+            gait = "hops" if length > 500 and per_step > 2 else ("stands" if length > 500 else "falls")
+            hops += gait == "hops"
+            lo, hi = result["final_attack_drop_ci"]
+            parts.append(
+                f"seed {result['seed']}: {ret:,.0f} ({gait}: {length:.0f} steps at {per_step:.2f} a step), "
+                f"Q/MC {result['final_q_bias_ratio']:.2f}, attack drop {result['final_attack_drop']:+.0f} "
+                f"[{lo:+.0f}, {hi:+.0f}]"
+            )
+        assert f"{label} {hops} of {len(runs)} hop ({'; '.join(parts)})" in text, label
+        if len(runs) == 1:  # "Both attack drops are negative: ... raises its return (nominal -> attacked)"
+            assert result["final_attack_drop"] < 0
+            attacked = f"{ret:,.0f} → {result['final_eval_return_vertex_adversary']:,.0f}"
+            assert f"{label} {attacked}" in text, label
+
+
 def test_benchmarks_readmes_cost_table_and_its_prose_are_the_jsons():
     """benchmarks/README.md's table at today's defaults is results_hopper_cpu.json's, and its prose's
     ratios are the two JSONs' (today's defaults against results_hopper_cpu_defaults_v2.json)."""
