@@ -226,6 +226,21 @@ def test_benchmarks_readmes_seed_stacking_table_at_the_defaults_is_the_json():
     assert f"ran {min(slower):.2f}–{max(slower):.2f}× slower" in prose
 
 
+def test_benchmarks_readmes_after_the_levers_sentence_is_the_json():
+    """The end-to-end ratios to SB3 after the update levers are results_sb3_hopper_cpu_levers.json's."""
+    rows = {
+        r["case"]: r
+        for r in json.loads((ROOT / "benchmarks" / "results_sb3_hopper_cpu_levers.json").read_text())["rows"]
+    }
+    td3, ddpg = rows["td3"], rows["ddpg"]
+    own = td3["sec_per_1k_median"] / ddpg["sec_per_1k_median"]
+    prose = " ".join((ROOT / "benchmarks" / "README.md").read_text().split())
+    assert (
+        f"TD3 / SB3 {td3['ratio_to_sb3']:.2f}, DDPG / SB3 {ddpg['ratio_to_sb3']:.2f}, "
+        f"the project's TD3 / its DDPG {own:.2f}."
+    ) in prose
+
+
 def test_benchmarks_readmes_update_profile_tables_are_the_jsons():
     """The update profile's tables and the TD3 / DDPG ratios under them are the two profile JSONs'."""
     text = (ROOT / "benchmarks" / "README.md").read_text()
