@@ -18,6 +18,7 @@ each case (one round, after the timed ones).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import platform
 import statistics
@@ -46,6 +47,17 @@ def _timed(times: dict[str, float], name: str, fn):
     return wrapper
 
 
+@contextlib.contextmanager
+def _timed_backward(times: dict[str, float]):
+    """``Tensor.backward`` timed into ``times["backward"]`` inside the block (both sides call it so)."""
+    backward = torch.Tensor.backward
+    torch.Tensor.backward = _timed(times, "backward", backward)
+    try:
+        yield
+    finally:
+        torch.Tensor.backward = backward
+
+
 class ProjectUpdates:
     """The project's trainer, its update's parts wrapped in timers."""
 
@@ -61,24 +73,13 @@ class ProjectUpdates:
         for name, opt in trainer.optimisers.items():
             opt.step = _timed(self.times, f"adam_{name}", opt.step)
         trainer.target_updater.step = _timed(self.times, "target", trainer.target_updater.step)
-        self._backward = torch.Tensor.backward
 
     def run(self, updates: int) -> tuple[float, dict[str, float]]:
         from torchrl_robust.trainers.factories import sample_batch
 
         times, trainer = self.times, self.trainer
         times.clear()
-        backward = self._backward
-
-        def timed_backward(tensor, *a, **kw):
-            started = time.perf_counter()
-            try:
-                return backward(tensor, *a, **kw)
-            finally:
-                times["backward"] += time.perf_counter() - started
-
-        torch.Tensor.backward = timed_backward
-        try:
+        with _timed_backward(times):
             started = time.perf_counter()
             for _ in range(updates):
                 tick = time.perf_counter()
@@ -86,8 +87,6 @@ class ProjectUpdates:
                 times["sample"] += time.perf_counter() - tick
                 trainer.update(sample)
             total = time.perf_counter() - started
-        finally:
-            torch.Tensor.backward = backward
         parts = dict(times)
         parts["other"] = total - sum(parts.values())
         return total, parts
@@ -122,23 +121,13 @@ class SB3Updates:
     def run(self, updates: int) -> tuple[float, dict[str, float]]:
         times = self.times
         times.clear()
-        backward = torch.Tensor.backward
-
-        def timed_backward(tensor, *a, **kw):
-            started = time.perf_counter()
-            try:
-                return backward(tensor, *a, **kw)
-            finally:
-                times["backward"] += time.perf_counter() - started
-
-        torch.Tensor.backward = timed_backward
         self._module.polyak_update = self._timed_polyak
         try:
-            started = time.perf_counter()
-            self.model.train(gradient_steps=updates, batch_size=self.model.batch_size)
-            total = time.perf_counter() - started
+            with _timed_backward(times):
+                started = time.perf_counter()
+                self.model.train(gradient_steps=updates, batch_size=self.model.batch_size)
+                total = time.perf_counter() - started
         finally:
-            torch.Tensor.backward = backward
             self._module.polyak_update = self._polyak
         parts = dict(times)
         parts["other"] = total - sum(parts.values())  # the losses' forwards and SB3's bookkeeping

@@ -335,7 +335,7 @@ def _comparisons(a: StudyAnalysis) -> str:
         rows.append(
             [f"{c['first']} − {c['second']}", c["metric"], f"{c['n_first']} vs {c['n_second']}",
              f"{c['difference']:+.0f} {interval}", g, _number(c["p_permutation"], ".3f"),
-             _number(c["p_holm"], ".3f"), _number(c.get("p_holm_all_scores", float("nan")), ".3f"), verdict,
+             _number(c["p_holm"], ".3f"), _number(c["p_holm_all_scores"], ".3f"), verdict,
              f"{_detectable(c['detectable'])} / {_detectable(c['detectable_holm'])}"]
         )  # fmt: skip
     header = ["", "score", "runs", "difference [bootstrap 95% CI]", "Hedges' g [95% CI]", "permutation p",
