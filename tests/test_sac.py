@@ -10,10 +10,13 @@
 
 from __future__ import annotations
 
+import csv
 import inspect
 import itertools
 import json
+import re
 from copy import deepcopy
+from pathlib import Path
 
 import pytest
 import torch
@@ -619,9 +622,14 @@ def test_trainer_reads_the_trained_critics(tmp_path, algo):
     trainer.buffer.extend(trainer.env.rollout(48, break_when_any_done=False).reshape(-1))
     temperature = loss.temperature.clone()
     for _ in range(3):
+        before = loss.temperature.clone()
         out = trainer.update(trainer.buffer.sample())
-    assert {"loss_value", "loss_actor", "loss_temperature"} <= set(out)
+    assert {"loss_value", "loss_actor", "loss_temperature", "temperature", "entropy"} <= set(out)
     assert not torch.equal(loss.temperature, temperature)
+    # the logged temperature is the one the update's actor loss used (before the step), and the
+    # entropy the actor sample's -log pi: a TanhNormal's log-density is finite, not the loss's sign
+    assert torch.equal(out["temperature"], before) and not torch.equal(out["temperature"], loss.temperature)
+    assert out["entropy"].shape == () and torch.isfinite(out["entropy"])
     s = trainer.state
     assert (s.critic_updates, s.actor_updates, s.adversary_updates) == (3, 3, 3 if algo == "ar_sac" else 0)
     # the critic module (evaluation attack, calibration, checkpoints) is the trained Q1
@@ -683,12 +691,22 @@ def test_stacked_update_equals_single_updates(tmp_path, monkeypatch, generator):
 
 
 HOPPER = [*tiny_run(frames=300, random_frames=150, batch=32), "logger=none", "env.max_episode_steps=60"]
+DOCUMENTED_METRICS = set(
+    re.findall(
+        r"`((?:train|eval|time)/\w+)`", (Path(__file__).parents[1] / "docs/guide/commands.md").read_text()
+    )
+)
 
 
 @pytest.mark.parametrize(("algo", "adversary_updates"), [("sac", 0), ("ar_sac", 150), ("ear_sac", 0)])
 def test_real_short_hopper_run(tmp_path, algo, adversary_updates):
-    cfg = compose_config([*HOPPER, f"algo={algo}", "alpha=0.1"])
+    cfg = compose_config([*HOPPER, f"algo={algo}", "alpha=0.1", "logger=csv"])
     result = train(cfg, tmp_path)
+    # every metric the run logs is in the guide's list, and the SAC family's own are logged
+    with open(tmp_path / "metrics.csv") as f:
+        written = {row["key"] for row in csv.DictReader(f)}
+    assert written <= DOCUMENTED_METRICS, written - DOCUMENTED_METRICS
+    assert {"train/loss_temperature", "train/temperature", "train/entropy", "eval/q_bias_ratio"} <= written
     assert result["status"] == "complete" and result["algo"] == algo
     assert result["updates"] == {"critic": 150, "actor": 150, "adversary": adversary_updates}
     assert (

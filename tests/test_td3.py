@@ -3,6 +3,7 @@
 import inspect
 import itertools
 import json
+from copy import deepcopy
 
 import pytest
 import torch
@@ -373,6 +374,13 @@ def test_errors_and_box_defaults():
     ar.make_value_estimator()
     with pytest.raises(KeyError, match=r"RobustTD3Loss\(alpha=0.1\) found neither"):
         ar.loss_value(batch(adversary=False, executed=False))
+    # another network than the one the TD3 loss holds would train an adversary no TD target uses
+    with pytest.raises(
+        ValueError, match=r"got Actor, not the adversary network the RobustTD3Loss holds \(Actor\)"
+    ):
+        ARTD3AdversaryLoss(ar, deepcopy(adversary))
+    with pytest.raises(ValueError, match=r"RobustTD3Loss holds \(none\).*RobustTD3Loss\(adversary=\.\.\.\)"):
+        ARTD3AdversaryLoss(loss, adversary)
 
 
 # ---------------------------------------------------------------------- algorithms and trainer

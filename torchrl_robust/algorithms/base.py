@@ -154,6 +154,14 @@ class Algorithm:
         """The losses of :meth:`extra_optimisers`' parameters (same names), from the actor loss's metadata."""
         return {}
 
+    def extra_metrics(self, loss: LossModule, actor_metadata: Mapping[str, Any]) -> dict[str, torch.Tensor]:
+        """Detached values logged as ``train/<name>`` at each protagonist update (none by default).
+
+        SAC's: the temperature ``τ`` and the policy's entropy estimate ``-log π(a|s)``. A value
+        is a scalar, one per seed (``[S]``) or one per sample; the trainer averages it as a loss.
+        """
+        return {}
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.cfg})"
 

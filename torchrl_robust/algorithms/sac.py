@@ -101,6 +101,14 @@ class _SACFamily:
             return {}
         return {"temperature": loss.loss_temperature(actor_metadata["log_prob"])}
 
+    def extra_metrics(self, loss: LossModule, actor_metadata: Mapping[str, Any]) -> dict[str, torch.Tensor]:
+        """``temperature`` (τ, learned or fixed) and ``entropy`` (``-log π(a|s)`` of the actor loss's sample).
+
+        The two numbers to read when SAC's return stalls: a temperature collapsing to 0 or an
+        entropy far below its target (``-dim(A)`` by default) means the policy stopped exploring.
+        """
+        return {"temperature": loss.temperature, "entropy": -actor_metadata["log_prob"]}
+
 
 @register_algorithm
 class SAC(_SACFamily, DDPG):

@@ -17,6 +17,22 @@ from torchrl_robust.modules.mixing import mix_actions
 __all__ = ["ARDDPGAdversaryLoss"]
 
 
+def check_held_adversary(owner: str, loss: LossModule, adversary_network: TensorDictModule) -> None:
+    """Raises unless ``adversary_network`` is the adversary network ``loss`` holds.
+
+    A twin-critic loss (TD3's, SAC's) reads its own adversary in the TD target and the actor
+    loss, so an adversary loss training another network would change nothing they see.
+    """
+    if not loss.has_adversary_network or loss.adversary_network is not adversary_network:
+        held = type(loss.adversary_network).__name__ if loss.has_adversary_network else "none"
+        name = type(loss).__name__
+        raise ValueError(
+            f"{owner} got {type(adversary_network).__name__}, not the adversary network the {name} holds "
+            f"({held}): the TD target and the actor loss read that one, so training another would change "
+            f"nothing they see. Pass the same object as {name}(adversary=...)."
+        )
+
+
 class ARDDPGAdversaryLoss(AlphaReader, LossModule):
     """Trains an adversary actor to minimise ``Q(s, (1-α)·π(s) + α·ā(s))``.
 

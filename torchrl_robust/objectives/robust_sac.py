@@ -52,7 +52,7 @@ from torchrl.objectives.utils import distance_loss
 from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule
 from torchrl_robust.modules.ensemble import num_seeds_of
 from torchrl_robust.modules.mixing import mix_actions
-from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss
+from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss, check_held_adversary
 from torchrl_robust.objectives.robust_ddpg import bind_adversary, check_executed_action_key
 from torchrl_robust.objectives.robust_td3 import RobustTD3Loss, _MinOfCritics, search_like
 
@@ -609,13 +609,7 @@ class ARSACAdversaryLoss(ARDDPGAdversaryLoss):
                 "for a single critic and a deterministic protagonist use ARDDPGAdversaryLoss(actor, critic, "
                 "adversary)."
             )
-        if not loss.has_adversary_network or loss.adversary_network is not adversary_network:
-            held = type(loss.adversary_network).__name__ if loss.has_adversary_network else "none"
-            raise ValueError(
-                f"ARSACAdversaryLoss got {type(adversary_network).__name__}, not the adversary network the "
-                f"RobustSACLoss holds ({held}): the TD target and the actor loss read that one, so training "
-                "another would change nothing they see. Pass the same object as RobustSACLoss(adversary=...)."
-            )
+        check_held_adversary("ARSACAdversaryLoss", loss, adversary_network)
         super().__init__(
             loss.actor_network,
             loss.qvalue_network,

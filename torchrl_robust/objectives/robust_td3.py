@@ -18,7 +18,7 @@ from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule
 from torchrl_robust.modules.ensemble import num_seeds_of
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
-from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss
+from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss, check_held_adversary
 from torchrl_robust.objectives.robust_ddpg import RobustDDPGLoss, bind_adversary, check_executed_action_key
 
 __all__ = ["ARTD3AdversaryLoss", "RobustTD3Loss", "action_spec_of"]
@@ -562,6 +562,7 @@ class ARTD3AdversaryLoss(ARDDPGAdversaryLoss):
                 f"ARTD3AdversaryLoss needs the RobustTD3Loss it plays against, got {type(loss).__name__}; "
                 "for a single critic use ARDDPGAdversaryLoss(actor, critic, adversary)."
             )
+        check_held_adversary("ARTD3AdversaryLoss", loss, adversary_network)
         super().__init__(
             loss.actor_network,
             loss.qvalue_network,

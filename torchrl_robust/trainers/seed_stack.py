@@ -353,6 +353,9 @@ class SeedStackTrainer(Trainer):
                     extra = _per_seed(extra, S)
                     total = total + extra.sum()
                     out[f"loss_{name}"] = extra.detach()
+                for name, value in self.algorithm.extra_metrics(self.loss, actor_meta).items():
+                    value = value.detach()  # one per seed already ([S]), or per sample ([..., S, B])
+                    out[name] = value if value.shape == (S,) else _per_seed(value, S)
             if update_adversary:
                 loss_adversary = _per_seed(self.adversary_loss.adversary_loss(sample)[0], S)
                 total = total + loss_adversary.sum()

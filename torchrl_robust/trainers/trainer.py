@@ -401,6 +401,8 @@ class Trainer:
                 for name, extra in self.algorithm.extra_losses(self.loss, actor_meta).items():
                     total = total + extra
                     out[f"loss_{name}"] = extra.detach()
+                for name, value in self.algorithm.extra_metrics(self.loss, actor_meta).items():
+                    out[name] = value.detach().mean()
             if update_adversary:
                 loss_adversary, _ = self.adversary_loss.adversary_loss(sample)
                 total = total + loss_adversary
