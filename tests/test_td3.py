@@ -134,6 +134,53 @@ def test_alpha_zero_without_adversary_is_td3loss_exactly(deactivate_vmap):
     assert meta["pred_value"].shape == (2, B)
 
 
+def test_loop_critics_read_every_optimiser_and_target_step():
+    """In a loop the target and detached critics are module copies bound to the loss's storage (no swap
+    per call): three Adam and target steps later they still give TD3Loss's numbers to the bit, a deep
+    copy reads its own parameters, and a dtype change rebinds them."""
+    kwargs = {"action_spec": SPEC, "loss_function": "l2", "deactivate_vmap": True}
+    losses = []
+    for cls in (TD3Loss, RobustTD3Loss):
+        actor, critic, _ = nets()
+        loss = cls(actor, critic, **kwargs) if cls is TD3Loss else cls(actor, critic, alpha=0.0, **kwargs)
+        loss.make_value_estimator(gamma=0.97)
+        losses.append((loss, torch.optim.Adam(loss.parameters(), lr=1e-2), SoftUpdate(loss, tau=0.3)))
+    losses[1][0].load_state_dict(losses[0][0].state_dict())
+    for step in range(3):
+        outs = []
+        for loss, optimiser, target in losses:
+            torch.manual_seed(step)
+            out = loss(batch(step, adversary=False, executed=False))
+            optimiser.zero_grad()
+            (out["loss_actor"] + out["loss_qvalue"]).backward()
+            optimiser.step()
+            target.step()
+            outs.append(out)
+        for key in ("loss_actor", "loss_qvalue", "next_state_value", "pred_value"):
+            torch.testing.assert_close(
+                outs[1][key], outs[0][key], rtol=0, atol=0, msg=f"{key} at step {step}"
+            )
+    ours = losses[1][0]
+    data = batch(5, adversary=False, executed=False)
+
+    def values(loss, data=data):
+        torch.manual_seed(0)
+        return loss.loss_value(data)[1]["next_state_value"], loss.loss_actor(data)[0]
+
+    copy = deepcopy(ours)
+    with torch.no_grad():
+        copy.target_qvalue_network_params.mul_(0.5)
+        copy.qvalue_network_params.mul_(0.5)
+    (target, actor), (copy_target, copy_actor) = values(ours), values(copy)
+    assert not torch.equal(target, copy_target) and not torch.equal(actor, copy_actor)
+    assert all(torch.equal(a, b) for a, b in zip(values(ours), (target, actor), strict=True))
+    ours.double()
+    doubled = values(ours, data.apply(lambda x: x.double() if x.is_floating_point() else x))
+    assert all(v.dtype == torch.float64 for v in doubled)
+    # the actor loss (no noise draw, whose double stream differs) reads the same critics, now in float64
+    torch.testing.assert_close(doubled[1].float(), actor, rtol=1e-5, atol=1e-5)
+
+
 def test_noise_draw_follows_the_seed():
     actor, critic, _ = nets()
     loss = RobustTD3Loss(actor, critic, action_spec=SPEC)

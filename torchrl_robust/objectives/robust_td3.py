@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey, unravel_key
+from torch import nn
 from torchrl.data import Bounded, Composite, TensorSpec
 from torchrl.envs.utils import step_mdp
 from torchrl.objectives import TD3Loss
@@ -414,11 +416,55 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
                 return self.adversary_network(td).get(self.tensor_keys.adversary_action)
         return tensordict.get(self.tensor_keys.action).detach()
 
-    def _critics(self, td: TensorDictBase, params: TensorDictBase) -> torch.Tensor:
-        """Each stacked critic's value, ``(len(params), *batch)`` (all of them: ``num_qvalue_nets``)."""
-        td = td.select(*self.qvalue_network.in_keys, strict=False)
-        td = td.expand(params.batch_size[0], *td.batch_size)
-        return self._vmap_qvalue_network00(td, params).get(self.tensor_keys.state_action_value).squeeze(-1)
+    def _bound_critics(self, which: str) -> tuple[nn.Module, ...] | None:
+        """Per critic, a copy of ``qvalue_network`` bound for good to its entry of a gradient-free set.
+
+        ``which``: ``"target"`` (the target critics) or ``"detached"`` (views of the live ones, as
+        TorchRL's ``_cached_detach_qvalue_network_params``). The copies read the storage the
+        optimiser and the target update write in place, so a call swaps no parameters in
+        (``to_module`` and back costs about as much as a 256-256 critic's forward on a CPU
+        thread). They are rebuilt whenever that storage is not the one they were bound to
+        (``loss.to(...)``, a dtype change, a deep copy of the loss). ``None`` (swap per call) under
+        vmap and while ``torch.compile`` traces.
+        """
+        if not self.deactivate_vmap or torch.compiler.is_compiling():
+            return None
+        params = self.target_qvalue_network_params if which == "target" else self.qvalue_network_params
+        leaf = next(iter(params.values(True, True)))
+        cache = self.__dict__.setdefault("_bound_critic_copies", {})
+        storage, copies = cache.get(which, (None, ()))
+        if storage != leaf.data_ptr():
+            copies = []
+            for critic_params in params.detach().unbind(0):
+                module = copy.deepcopy(self.qvalue_network)
+                critic_params.to_module(module)  # not a context: the module keeps these
+                copies.append(module)
+            storage, copies = leaf.data_ptr(), tuple(copies)
+            cache[which] = (storage, copies)
+        return copies
+
+    def _critics(
+        self, td: TensorDictBase, params: TensorDictBase, bound: tuple[nn.Module, ...] | None = None
+    ) -> torch.Tensor:
+        """Each stacked critic's value, ``(len(params), *batch)`` (all of them: ``num_qvalue_nets``).
+
+        TorchRL's ``vmap`` call, or with ``deactivate_vmap`` a loop over the critics: ``bound``'s
+        modules where given (gradient-free parameters), else ``params``' entries swapped in one by
+        one. Each critic runs on the same inputs with the same parameters as in ``TD3Loss``'s loop,
+        which also stacks every output key: the values are its own to the bit.
+        """
+        net, key = self.qvalue_network, self.tensor_keys.state_action_value
+        td = td.select(*net.in_keys, strict=False)
+        if not self.deactivate_vmap:
+            td = td.expand(params.batch_size[0], *td.batch_size)
+            return self._vmap_qvalue_network00(td, params).get(key).squeeze(-1)
+        if bound is not None:
+            return torch.stack([critic(td.copy()).get(key) for critic in bound]).squeeze(-1)
+        values = []
+        for critic_params in params.unbind(0):
+            with critic_params.to_module(net, preserve_module_state=False):
+                values.append(net(td.copy()).get(key))
+        return torch.stack(values).squeeze(-1)
 
     def _clear_all_weakrefs(self, tensordict: TensorDictBase) -> None:
         self._clear_weakrefs(
@@ -446,9 +492,10 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         # way each critic runs as TD3Loss runs it, so the numbers are its own to the bit.
         params = self._cached_detach_qvalue_network_params
         if self.deactivate_vmap:
+            bound = self._bound_critics("detached")
             with torch.no_grad():
-                others = self._critics(td.detach(), params[1:])
-            q = torch.cat([self._critics(td, params[:1]), others])
+                others = self._critics(td.detach(), params[1:], bound and bound[1:])
+            q = torch.cat([self._critics(td, params[:1], bound and bound[:1]), others])
         else:
             q = self._critics(td, params)
         metadata = {"state_action_value_actor": q.detach()}
@@ -478,7 +525,8 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
                 if self._alpha > 0:
                     next_adversary = self.adversary_action(next_td, target=True)
                     next_td.set(keys.action, mix_actions(next_action, next_adversary, self._alpha))
-                next_value = self._critics(next_td, self.target_qvalue_network_params).min(0)[0]
+                targets = self.target_qvalue_network_params
+                next_value = self._critics(next_td, targets, self._bound_critics("target")).min(0)[0]
         tensordict.set(("next", keys.state_action_value), next_value.unsqueeze(-1))
 
         qval_td = tensordict.select(*self.qvalue_network.in_keys, strict=False)
