@@ -8,6 +8,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, dispatch
 from tensordict.utils import NestedKey, unravel_key
+from torch import nn
 from torchrl.envs.utils import step_mdp
 from torchrl.objectives import DDPGLoss
 from torchrl.objectives.utils import ValueEstimators, _cache_values, dispatch_value_estimator, distance_loss
@@ -15,6 +16,7 @@ from torchrl.objectives.utils import ValueEstimators, _cache_values, dispatch_va
 from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule, as_alpha_schedule
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
+from torchrl_robust.objectives.bound import bound_or_swapped
 
 __all__ = ["RobustDDPGLoss", "bind_adversary", "check_executed_action_key"]
 
@@ -381,9 +383,10 @@ class RobustDDPGLoss(AlphaReader, DDPGLoss):
                 params = (
                     self.target_adversary_network_params if target else self._cached_detached_adversary_params
                 )
-                with params.to_module(self.adversary_network, preserve_module_state=False):
+                name = "target_adversary" if target else "detached_adversary"
+                with bound_or_swapped(self, name, self.adversary_network, params) as adversary:
                     td = tensordict.select(*self.adversary_network.in_keys, strict=False)
-                    return self.adversary_network(td).get(self.tensor_keys.adversary_action)
+                    return adversary(td).get(self.tensor_keys.adversary_action)
         return self._actor_action(tensordict).detach()
 
     def executed_action(self, tensordict: TensorDictBase) -> torch.Tensor:
@@ -416,11 +419,11 @@ class RobustDDPGLoss(AlphaReader, DDPGLoss):
             "action; collect with ActionMixTransform or set_keys(executed_action=...)."
         )
 
-    def _mixed_q(self, td: TensorDictBase, adversary: torch.Tensor) -> torch.Tensor:
-        """Q of the critic (whatever params are loaded) at ``mix(td[action], adversary)``."""
+    def _mixed_q(self, td: TensorDictBase, adversary: torch.Tensor, critic: nn.Module) -> torch.Tensor:
+        """Q of ``critic`` (the value network with a set swapped in, or a bound copy) at the mix."""
         key = self.tensor_keys.action
         td.set(key, mix_actions(td.get(key), adversary, self._alpha))
-        return self.value_network(td).get(self.tensor_keys.state_action_value).squeeze(-1)
+        return critic(td).get(self.tensor_keys.state_action_value).squeeze(-1)
 
     # ------------------------------------------------------------------ losses
     def loss_actor(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
@@ -431,8 +434,9 @@ class RobustDDPGLoss(AlphaReader, DDPGLoss):
             td = self.actor_network(td)
         action = self._actor_action(td)
         adversary = self.adversary_action(td) if self._alpha > 0 else action.detach()
-        with self._cached_detached_value_params.to_module(self.value_network, preserve_module_state=False):
-            q = self._mixed_q(td, adversary)
+        detached = self._cached_detached_value_params
+        with bound_or_swapped(self, "detached_critic", self.value_network, detached) as critic:
+            q = self._mixed_q(td, adversary, critic)
         loss_actor = self._reduce_loss(-q, tensordict=tensordict, weights=weights)
         self._clear_weakrefs(tensordict, loss_actor, *self._param_names)
         # DDPGLoss's actor loss has no metadata (with mean reduction, -loss_actor is
@@ -453,18 +457,21 @@ class RobustDDPGLoss(AlphaReader, DDPGLoss):
             next_td = step_mdp(tensordict, keep_other=False).select(
                 *self.actor_in_keys, *self.value_network.in_keys, *self._adversary_in_keys, strict=False
             )
-            with self.target_actor_network_params.to_module(self.actor_network, preserve_module_state=False):
-                next_td = self.actor_network(next_td)
-            with self.target_value_network_params.to_module(self.value_network, preserve_module_state=False):
-                if self._alpha > 0 and self.vertex_adversary is not None:
-                    # the search already evaluated Q' at the chosen vertex: no second critic call
+            target_actor, target_critic = self.target_actor_network_params, self.target_value_network_params
+            with bound_or_swapped(self, "target_actor", self.actor_network, target_actor) as actor:
+                next_td = actor(next_td)
+            if self._alpha > 0 and self.vertex_adversary is not None:
+                # the search reads the value network: the target set swapped in. It already evaluated
+                # Q' at the chosen vertex: no second critic call
+                with target_critic.to_module(self.value_network, preserve_module_state=False):
                     next_value = self.vertex_adversary.worst_vertex(next_td)[1].squeeze(-1)
+            else:
+                if self._alpha > 0:
+                    next_adversary = self.adversary_action(next_td, target=True)
                 else:
-                    if self._alpha > 0:
-                        next_adversary = self.adversary_action(next_td, target=True)
-                    else:
-                        next_adversary = self._actor_action(next_td)
-                    next_value = self._mixed_q(next_td, next_adversary)
+                    next_adversary = self._actor_action(next_td)
+                with bound_or_swapped(self, "target_critic", self.value_network, target_critic) as critic:
+                    next_value = self._mixed_q(next_td, next_adversary, critic)
         tensordict.set(("next", keys.state_action_value), next_value.unsqueeze(-1))
         target_value = self.value_estimator.value_estimate(tensordict).squeeze(-1)
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 
 import torch
@@ -21,6 +20,7 @@ from torchrl_robust.modules.ensemble import num_seeds_of
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss, check_held_adversary
+from torchrl_robust.objectives.bound import bound_copies, bound_or_swapped
 from torchrl_robust.objectives.robust_ddpg import RobustDDPGLoss, bind_adversary, check_executed_action_key
 
 __all__ = ["ARTD3AdversaryLoss", "RobustTD3Loss", "action_spec_of"]
@@ -411,37 +411,22 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
             params = (
                 self.target_adversary_network_params if target else self._cached_detached_adversary_params
             )
-            with torch.no_grad(), params.to_module(self.adversary_network, preserve_module_state=False):
+            name = "target_adversary" if target else "detached_adversary"
+            with torch.no_grad(), bound_or_swapped(self, name, self.adversary_network, params) as adversary:
                 td = tensordict.select(*self.adversary_network.in_keys, strict=False)
-                return self.adversary_network(td).get(self.tensor_keys.adversary_action)
+                return adversary(td).get(self.tensor_keys.adversary_action)
         return tensordict.get(self.tensor_keys.action).detach()
 
     def _bound_critics(self, which: str) -> tuple[nn.Module, ...] | None:
-        """Per critic, a copy of ``qvalue_network`` bound for good to its entry of a gradient-free set.
+        """In a loop, per critic a copy of ``qvalue_network`` bound to a gradient-free set (:mod:`.bound`).
 
-        ``which``: ``"target"`` (the target critics) or ``"detached"`` (views of the live ones, as
-        TorchRL's ``_cached_detach_qvalue_network_params``). The copies read the storage the
-        optimiser and the target update write in place, so a call swaps no parameters in
-        (``to_module`` and back costs about as much as a 256-256 critic's forward on a CPU
-        thread). They are rebuilt whenever that storage is not the one they were bound to
-        (``loss.to(...)``, a dtype change, a deep copy of the loss). ``None`` (swap per call) under
-        vmap and while ``torch.compile`` traces.
+        ``which``: ``"target"`` (the target critics) or ``"detached"`` (the live ones, detached,
+        as TorchRL's ``_cached_detach_qvalue_network_params``). ``None`` under vmap.
         """
-        if not self.deactivate_vmap or torch.compiler.is_compiling():
+        if not self.deactivate_vmap:
             return None
         params = self.target_qvalue_network_params if which == "target" else self.qvalue_network_params
-        leaf = next(iter(params.values(True, True)))
-        cache = self.__dict__.setdefault("_bound_critic_copies", {})
-        storage, copies = cache.get(which, (None, ()))
-        if storage != leaf.data_ptr():
-            copies = []
-            for critic_params in params.detach().unbind(0):
-                module = copy.deepcopy(self.qvalue_network)
-                critic_params.to_module(module)  # not a context: the module keeps these
-                copies.append(module)
-            storage, copies = leaf.data_ptr(), tuple(copies)
-            cache[which] = (storage, copies)
-        return copies
+        return bound_copies(self, f"{which}_critics", self.qvalue_network, params, per_entry=True)
 
     def _critics(
         self, td: TensorDictBase, params: TensorDictBase, bound: tuple[nn.Module, ...] | None = None
@@ -513,8 +498,9 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         noise = (torch.randn_like(act) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)
         with torch.no_grad():
             next_td = step_mdp(tensordict).select(*self._observation_keys(), strict=False)
-            with self.target_actor_network_params.to_module(self.actor_network, preserve_module_state=False):
-                next_td = self.actor_network(next_td)
+            target_actor = self.target_actor_network_params
+            with bound_or_swapped(self, "target_actor", self.actor_network, target_actor) as actor:
+                next_td = actor(next_td)
             # smoothing on the protagonist's target action, before the mix: the adversary answers it
             next_action = (next_td.get(keys.action) + noise).clamp(self.min_action, self.max_action)
             next_td.set(keys.action, next_action)
