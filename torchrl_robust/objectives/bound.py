@@ -20,7 +20,7 @@ import torch
 from tensordict import TensorDictBase
 from torch import nn
 
-__all__ = ["bound_copies", "bound_or_swapped"]
+__all__ = ["bound_copies", "bound_or_swapped", "stacked_values"]
 
 
 def bound_copies(
@@ -96,3 +96,35 @@ def bound_or_swapped(
             yield network
     else:
         yield copies[0]
+
+
+def stacked_values(
+    network: nn.Module,
+    tensordict: TensorDictBase,
+    key: str | tuple[str, ...],
+    params: TensorDictBase,
+    copies: tuple[nn.Module, ...] | None = None,
+) -> torch.Tensor:
+    """``key`` as each entry of ``params`` computes it at ``tensordict``, stacked on a new first dimension.
+
+    ``copies`` (from :func:`bound_copies` with ``per_entry=True``) run as they are; without them
+    each entry is swapped into ``network`` in turn (the live critics, whose gradients must reach
+    the stacked leaves). Either way each entry runs the ops TorchRL's loop (``deactivate_vmap``)
+    runs, on the same inputs, without stacking the other output keys.
+
+    Examples:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> from tensordict.nn import TensorDictModule
+        >>> net = TensorDictModule(torch.nn.Linear(2, 1), ["x"], ["y"])
+        >>> twins = torch.stack([TensorDict.from_module(net).detach().clone() for _ in range(2)])
+        >>> stacked_values(net, TensorDict({"x": torch.ones(3, 2)}, [3]), "y", twins).shape
+        torch.Size([2, 3, 1])
+    """
+    if copies is not None:
+        return torch.stack([module(tensordict.copy()).get(key) for module in copies])
+    values = []
+    for entry in params.unbind(0):
+        with entry.to_module(network, preserve_module_state=False):
+            values.append(network(tensordict.copy()).get(key))
+    return torch.stack(values)

@@ -53,6 +53,7 @@ from torchrl_robust.modules.alpha import AlphaReader, AlphaSchedule
 from torchrl_robust.modules.ensemble import num_seeds_of
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss, check_held_adversary
+from torchrl_robust.objectives.bound import bound_copies, stacked_values
 from torchrl_robust.objectives.robust_ddpg import bind_adversary, check_executed_action_key
 from torchrl_robust.objectives.robust_td3 import RobustTD3Loss, _MinOfCritics, search_like
 
@@ -433,6 +434,27 @@ class RobustSACLoss(AlphaReader, SACLoss):
         with torch.no_grad():
             return search.worst_vertex(tensordict)
 
+    def _twin_values(self, tensordict: TensorDictBase, which: str) -> torch.Tensor:
+        """Each twin's ``state_action_value`` at ``tensordict``, stacked: ``(num_qvalue_nets, *batch, 1)``.
+
+        ``which``: ``"target"``, ``"detached"`` (the live twins without gradient to their
+        parameters, the actor's) or ``"live"``. SACLoss's vmap call; in a loop
+        (``deactivate_vmap``), the copies bound to the gradient-free sets (:mod:`.bound`) or the
+        live twins swapped in one by one: the same numbers as SACLoss's loop, to the bit.
+        """
+        params = {
+            "target": self.target_qvalue_network_params,
+            "detached": self._cached_detached_qvalue_params,
+            "live": self.qvalue_network_params,
+        }[which]
+        key = self.tensor_keys.state_action_value
+        if not self.deactivate_vmap:
+            return self._vmap_qnetworkN0(tensordict, params).get(key)
+        copies = None
+        if which != "live":
+            copies = bound_copies(self, f"{which}_critics", self.qvalue_network, params, per_entry=True)
+        return stacked_values(self.qvalue_network, tensordict, key, params, copies)
+
     def _next_actions(self, next_tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         """SAC's next sample and log-probability (``skip_done_states`` as in ``SACLoss``)."""
         keys = self.tensor_keys
@@ -477,8 +499,7 @@ class RobustSACLoss(AlphaReader, SACLoss):
                     next_adversary = self.adversary_action(next_tensordict, target=True)
                     next_tensordict.set(keys.action, mix_actions(next_action, next_adversary, mix))
                 # SACLoss's computation, op for op (α = 0 is SACLoss exactly)
-                expanded = self._vmap_qnetworkN0(next_tensordict, self.target_qvalue_network_params)
-                state_action_value = expanded.get(keys.state_action_value)
+                state_action_value = self._twin_values(next_tensordict, "target")
                 if state_action_value.shape[-len(next_log_prob.shape) :] != next_log_prob.shape:
                     next_log_prob = next_log_prob.unsqueeze(-1)
                 next_state_value = state_action_value - self._temperature_for(next_log_prob) * next_log_prob
@@ -508,8 +529,7 @@ class RobustSACLoss(AlphaReader, SACLoss):
             # the adversary answers the sampled action (held fixed: Danskin, see the module notes)
             adversary = self.adversary_action(td_q)
             td_q.set(keys.action, mix_actions(a_reparm, adversary, mix))
-        td_q = self._vmap_qnetworkN0(td_q, self._cached_detached_qvalue_params)
-        min_q = td_q.get(keys.state_action_value).min(0)[0].squeeze(-1)
+        min_q = self._twin_values(td_q, "detached").min(0)[0].squeeze(-1)
         if log_prob.shape != min_q.shape:
             raise RuntimeError(f"Losses shape mismatch: {log_prob.shape} and {min_q.shape}")
         loss_actor = self._temperature_for(log_prob) * log_prob - min_q
@@ -523,8 +543,7 @@ class RobustSACLoss(AlphaReader, SACLoss):
         target_value, next_state_value = self._robust_target(tensordict)
         qval_td = tensordict.select(*self.qvalue_network.in_keys, strict=False)
         qval_td.set(keys.action, self.executed_action(tensordict).detach())
-        expanded = self._vmap_qnetworkN0(qval_td, self.qvalue_network_params)
-        pred_val = expanded.get(keys.state_action_value).squeeze(-1)
+        pred_val = self._twin_values(qval_td, "live").squeeze(-1)
         td_error = abs(pred_val - target_value)
         loss_qval = distance_loss(
             pred_val, target_value.expand_as(pred_val), loss_function=self.loss_function
@@ -634,7 +653,6 @@ class ARSACAdversaryLoss(ARDDPGAdversaryLoss):
             adversary = self.adversary_network(td.clone(False)).get(keys.adversary_action)
         td_q = td.select(*sac.qvalue_network.in_keys, strict=False)
         td_q.set(sac.tensor_keys.action, mix_actions(action, adversary, self._alpha))
-        q = sac._vmap_qnetworkN0(td_q, sac._cached_detached_qvalue_params)
-        q = q.get(sac.tensor_keys.state_action_value).min(0)[0].squeeze(-1)
+        q = sac._twin_values(td_q, "detached").min(0)[0].squeeze(-1)
         loss = self._reduce_loss(q)
         return loss, {"adversary_value": q.detach().mean()}

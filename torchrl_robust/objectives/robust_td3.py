@@ -20,7 +20,7 @@ from torchrl_robust.modules.ensemble import num_seeds_of
 from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.modules.vertex_adversary import VertexAdversaryModule
 from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss, check_held_adversary
-from torchrl_robust.objectives.bound import bound_copies, bound_or_swapped
+from torchrl_robust.objectives.bound import bound_copies, bound_or_swapped, stacked_values
 from torchrl_robust.objectives.robust_ddpg import RobustDDPGLoss, bind_adversary, check_executed_action_key
 
 __all__ = ["ARTD3AdversaryLoss", "RobustTD3Loss", "action_spec_of"]
@@ -443,13 +443,7 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         if not self.deactivate_vmap:
             td = td.expand(params.batch_size[0], *td.batch_size)
             return self._vmap_qvalue_network00(td, params).get(key).squeeze(-1)
-        if bound is not None:
-            return torch.stack([critic(td.copy()).get(key) for critic in bound]).squeeze(-1)
-        values = []
-        for critic_params in params.unbind(0):
-            with critic_params.to_module(net, preserve_module_state=False):
-                values.append(net(td.copy()).get(key))
-        return torch.stack(values).squeeze(-1)
+        return stacked_values(net, td, key, params, bound).squeeze(-1)
 
     def _clear_all_weakrefs(self, tensordict: TensorDictBase) -> None:
         self._clear_weakrefs(
