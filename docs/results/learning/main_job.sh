@@ -12,27 +12,41 @@
 # Evaluated every 20k frames on 10 nominal episodes and 10 under the worst-vertex attack at alpha = 0.1 on
 # the same env seeds: return, gait, the critic's calibration (q_bias_ratio) and the attack's paired drop.
 # Every final checkpoint is reported; nothing is selected.
+# The SAC family's pilot (issue 35) is the same job for sac, ar_sac_1 and ear_sac at 200k frames:
+#   JOB=sac_pilot bash docs/results/learning/main_job.sh train ear_sac 0      # ... report
+# (OUT /tmp/sac-pilot, small files in record_sac_pilot/, the table in sac_pilot.json).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-OUT="${OUT:-/tmp/main-job}"   # outside the checkout; the small files are copied into record_main/
+JOB="${JOB:-main}"
+case "$JOB" in
+  main)      FRAMES=300000; SETTINGS="ear_ddpg ar_ddpg_1"; RECORD=record_main; RESULT=main_job.json
+             OUT="${OUT:-/tmp/main-job}" ;;
+  sac_pilot) FRAMES=200000; SETTINGS="sac ar_sac_1 ear_sac"; RECORD=record_sac_pilot; RESULT=sac_pilot.json
+             OUT="${OUT:-/tmp/sac-pilot}" ;;
+  *) echo "unknown JOB '$JOB': main or sac_pilot" >&2; exit 2 ;;
+esac
+# OUT lies outside the checkout; the report copies the small files into $RECORD/
 read -r -a TRAIN_ARGS <<< "${TRAIN_OVERRIDES:-}"   # extra Hydra overrides (the tests shrink the budget)
 export WANDB_MODE="${WANDB_MODE:-disabled}"
 stage="${1:?stage: train or report}"
-COMMON=(env=Hopper-v4 alpha=0.1 train.total_frames=300000 train.eval_every=20000 train.eval_episodes=10
+COMMON=(env=Hopper-v4 alpha=0.1 "train.total_frames=$FRAMES" train.eval_every=20000 train.eval_episodes=10
         train.checkpoint_every=100000 logger=csv threads=1)
 
 if [[ $stage == train ]]; then
-  setting="${2:?setting: ear_ddpg or ar_ddpg_1}"
+  setting="${2:?setting: one of $SETTINGS}"
   seed="${3:?seed}"
+  [[ " $SETTINGS " == *" $setting "* ]] || { echo "unknown setting '$setting' for JOB=$JOB: one of $SETTINGS" >&2; exit 2; }
   case "$setting" in
     ear_ddpg)  args=(algo=ear_ddpg) ;;
     ar_ddpg_1) args=(algo=ar_ddpg algo.update_ratio=1) ;;
-    *) echo "unknown setting '$setting': ear_ddpg or ar_ddpg_1" >&2; exit 2 ;;
+    sac)       args=(algo=sac) ;;
+    ar_sac_1)  args=(algo=ar_sac algo.update_ratio=1) ;;
+    ear_sac)   args=(algo=ear_sac) ;;
   esac
   python run.py "${COMMON[@]}" "${args[@]}" "seed=$seed" "${TRAIN_ARGS[@]}" "hydra.run.dir=$OUT/$setting/seed-$seed"
 elif [[ $stage == report ]]; then
-  python docs/results/learning/pilot_table.py "$OUT" --record docs/results/learning/record_main \
-    --out docs/results/learning/main_job.json
+  python docs/results/learning/pilot_table.py "$OUT" --record "docs/results/learning/$RECORD" \
+    --out "docs/results/learning/$RESULT"
 else
   echo "unknown stage '$stage': train or report" >&2; exit 2
 fi
