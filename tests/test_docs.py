@@ -275,6 +275,29 @@ def test_profile_update_splits_a_step_into_parts_that_add_up(tmp_path):
         sb3.close()
 
 
+def test_bound_ab_times_both_variants_and_restores_the_copies(tmp_path, monkeypatch):
+    """benchmarks/bound_ab.py in process, tiny: a row per case with both variants timed, and the losses'
+    bound copies back in place after it (the swapped variant is a patch, not a change to the code)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import bound_ab
+    finally:
+        sys.path.pop(0)
+    from torchrl_robust.objectives import bound, robust_td3
+
+    out = tmp_path / "ab.json"
+    monkeypatch.setattr(sys, "argv", ["bound_ab.py", "--cases", "td3", "--blocks", "2", "--updates", "2",
+                                      "--out", str(out)])  # fmt: skip
+    bound_ab.main()
+    (row,) = json.loads(out.read_text())["rows"]
+    assert row["case"] == "td3" and len(row["bound_ms_blocks"]) == len(row["swapped_ms_blocks"]) == 2
+    assert row["ratio"] > 0 and row["ratio_range"][0] <= row["ratio"] <= row["ratio_range"][1]
+    assert (
+        robust_td3.bound_copies is bound.bound_copies
+        and robust_td3.bound_or_swapped is bound.bound_or_swapped
+    )
+
+
 def test_the_design_pages_layers_are_the_layer_tests(site):
     """The design page's layer list is read from tests/test_layers.py, the list that test enforces."""
     from test_layers import LAYERS
