@@ -1,5 +1,6 @@
 import json
 import re
+import statistics
 from pathlib import Path
 
 from conftest import main_job_time
@@ -263,6 +264,32 @@ def test_benchmarks_readmes_update_profile_tables_are_the_jsons():
     assert f"DDPG {rows['ddpg']['ratio_to_sb3']:.2f}: issue 38's target" in prose
     drop = 1 - rows["td3"]["ms_per_update"] / rows["td3:algo.vmap_critics=true"]["ms_per_update"]
     assert f"the two levers together: TD3 −{100 * drop:.1f}%" in prose
+
+
+def test_benchmarks_readmes_after_the_bound_copies_prose_is_the_two_jsons():
+    """The end-to-end paragraph after the bound copies: each run's medians and the per-round pairs pooled."""
+    prose = " ".join((ROOT / "benchmarks" / "README.md").read_text().split())
+    runs = [
+        {r["case"]: r for r in json.loads((ROOT / "benchmarks" / name).read_text())["rows"]}
+        for name in ("results_sb3_hopper_cpu_bound_1.json", "results_sb3_hopper_cpu_bound_2.json")
+    ]
+    for case, label in (("td3", "TD3 / SB3"), ("ddpg", "DDPG / SB3")):
+        pairs = [
+            a / b
+            for run in runs
+            for a, b in zip(run[case]["rounds"], run[f"sb3_{case}"]["rounds"], strict=True)
+        ]
+        assert len(pairs) == 7
+        median = statistics.median(pairs)
+        assert f"{label} {median:.2f} ({min(pairs):.2f}–{max(pairs):.2f})" in prose, label
+    td3 = " and then ".join(f"{run['td3']['ratio_to_sb3']:.2f}" for run in runs)
+    ddpg = " and ".join(f"{run['ddpg']['ratio_to_sb3']:.2f}" for run in runs)
+    assert f"TD3 / SB3 read {td3}, DDPG / SB3 {ddpg}" in prose
+    ear = " and ".join(f"{run['ear_td3']['sec_per_1k_median']:.2f}" for run in runs)
+    ar = " and ".join(f"{run['ar_td3_1']['sec_per_1k_median']:.2f}" for run in runs)
+    assert f"EAR-TD3 read {ear} s / 1k steps" in prose and f"AR-TD3 1:1 {ar}" in prose
+    ear_ratio = sorted(run["ear_td3"]["ratio_to_sb3"] for run in runs)
+    assert f"({ear_ratio[0]:.2f}–{ear_ratio[1]:.2f}× SB3's TD3)" in prose
 
 
 def test_benchmarks_readmes_sb3_table_and_its_prose_are_the_json():
