@@ -266,6 +266,26 @@ def test_benchmarks_readmes_update_profile_tables_are_the_jsons():
     assert f"the two levers together: TD3 −{100 * drop:.1f}%" in prose
 
 
+def test_benchmarks_readmes_bound_copies_ab_is_the_json():
+    """The A/B sentence's nine ratios are results_bound_ab_cpu.json's, in its order."""
+    prose = " ".join((ROOT / "benchmarks" / "README.md").read_text().split())
+    rows = {
+        r["case"]: r["ratio"]
+        for r in json.loads((ROOT / "benchmarks" / "results_bound_ab_cpu.json").read_text())["rows"]
+    }
+    labels = {"td3": "TD3", "ar_td3_1": "AR-TD3 1:1", "ear_td3": "EAR-TD3", "ddpg": "DDPG",
+              "ar_ddpg_1": "AR-DDPG 1:1", "ear_ddpg": "EAR-DDPG", "sac": "SAC", "ar_sac_1": "AR-SAC 1:1",
+              "ear_sac": "EAR-SAC"}  # fmt: skip
+    assert set(rows) == set(labels)
+    families = [
+        ["td3", "ar_td3_1", "ear_td3"],
+        ["ddpg", "ar_ddpg_1", "ear_ddpg"],
+        ["sac", "ar_sac_1", "ear_sac"],
+    ]
+    sentence = "; ".join(", ".join(f"{labels[c]} {rows[c]:.3f}" for c in family) for family in families)
+    assert f"bound / swapped, median over blocks, {sentence}." in prose
+
+
 def test_benchmarks_readmes_after_the_bound_copies_prose_is_the_two_jsons():
     """The end-to-end paragraph after the bound copies: each run's medians and the per-round pairs pooled."""
     prose = " ".join((ROOT / "benchmarks" / "README.md").read_text().split())
