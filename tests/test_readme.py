@@ -149,8 +149,9 @@ def test_readmes_main_job_sentence_is_the_record():
     page = (learning / "README.md").read_text()
     assert data["markdown"] and all(line in page for line in data["markdown"])
     text = " ".join((ROOT / "README.md").read_text().split())
+    excluding = 0
     for setting, label in (("ear_ddpg", "EAR-DDPG"), ("ar_ddpg_1", "AR-DDPG(1:1)")):
-        parts, hops = [], 0
+        parts, hops, moves = [], 0, []
         runs = sorted((learning / "record_main" / setting).glob("seed-*"), key=lambda p: int(p.name[5:]))
         assert runs, setting
         for run in runs:
@@ -169,11 +170,13 @@ def test_readmes_main_job_sentence_is_the_record():
                 f"Q/MC {result['final_q_bias_ratio']:.2f}, attack drop {result['final_attack_drop']:+.0f} "
                 f"[{lo:+.0f}, {hi:+.0f}]"
             )
+            moves.append(f"{ret:,.0f} → {result['final_eval_return_vertex_adversary']:,.0f}")
+            excluding += lo > 0 or hi < 0
         assert f"{label} {hops} of {len(runs)} hop ({'; '.join(parts)})" in text, label
-        if len(runs) == 1:  # "Both attack drops are negative: ... raises its return (nominal -> attacked)"
-            assert result["final_attack_drop"] < 0
-            attacked = f"{ret:,.0f} → {result['final_eval_return_vertex_adversary']:,.0f}"
-            assert f"{label} {attacked}" in text, label
+        # "The own-critic attack at α = 0.1 moves the returns EAR-DDPG a → b and c → d, ..."
+        assert f"{label} {' and '.join(moves)}" in text, label
+    if excluding == 0:
+        assert "no run's paired interval excludes 0" in text
 
 
 def test_benchmarks_readmes_cost_table_and_its_prose_are_the_jsons():
