@@ -442,11 +442,12 @@ class RobustSACLoss(AlphaReader, SACLoss):
         (``deactivate_vmap``), the copies bound to the gradient-free sets (:mod:`.bound`) or the
         live twins swapped in one by one: the same numbers as SACLoss's loop, to the bit.
         """
-        params = {
-            "target": self.target_qvalue_network_params,
-            "detached": self._cached_detached_qvalue_params,
-            "live": self.qvalue_network_params,
-        }[which]
+        if which == "target":  # only the set asked for: this runs three or four times an update
+            params = self.target_qvalue_network_params
+        elif which == "detached":
+            params = self._cached_detached_qvalue_params
+        else:
+            params = self.qvalue_network_params
         key = self.tensor_keys.state_action_value
         if not self.deactivate_vmap:
             return self._vmap_qnetworkN0(tensordict, params).get(key)
