@@ -125,12 +125,16 @@ def test_kill_anywhere_soak_ends_complete_with_exact_metric_rows(tmp_path):
     Children are forked from this process, which has imported torch already, so a restart costs a
     fraction of a second and the kills land all over the run, not in interpreter start-up.
     """
-    # A child takes about a second to start, so the 20 kills land in the run's first few hundred
-    # frames: with a checkpoint every 100 they span several checkpoint writes and resumes (every
-    # 250 of 6,000 frames, they rarely got past the first, and the test took 2.5 times as long)
+    # The kill window scales with the uninterrupted run's own length, so that on a fast idle machine
+    # and a contended one alike the 20 kills land before the run can finish (a fixed 0.05-2 s window
+    # let an idle CI machine finish the run after 18 kills, 2026-12-21). Twenty windows of mean
+    # elapsed / 40 add up to half the run's time, and every restart also loses the work since the
+    # last checkpoint (one every 100 frames), so the kills span checkpoint writes and resumes alike.
     overrides = _tiny_hopper(frames=2000, checkpoint_every=100)
     reference, soaked = tmp_path / "reference", tmp_path / "soaked"
+    began = time.monotonic()
     train(compose_config(overrides), reference)
+    window = min(2.0, max(0.1, (time.monotonic() - began) / 20))
     ctx = mp.get_context("fork")
     rng = random.Random(0)
     kills = 0
@@ -138,14 +142,14 @@ def test_kill_anywhere_soak_ends_complete_with_exact_metric_rows(tmp_path):
     while kills < 20 and time.monotonic() - started < 600:
         child = ctx.Process(target=_train_in_child, args=(overrides, str(soaked)))
         child.start()
-        child.join(rng.uniform(0.05, 2.0))
+        child.join(rng.uniform(0.05, window))
         if child.is_alive():
             os.kill(child.pid, signal.SIGKILL)
             child.join()
             kills += 1
         elif (soaked / "result.json").exists():
             break
-    assert kills >= 20, f"only {kills} kills landed before the run finished"
+    assert kills >= 20, f"only {kills} kills (windows up to {window:.2f} s) landed before the run finished"
     result = train(compose_config(overrides), soaked)  # the last, uninterrupted attempt
     assert result["status"] == "complete" and result["frames"] == 2000
     rows = _rows(soaked)
