@@ -275,27 +275,36 @@ def test_profile_update_splits_a_step_into_parts_that_add_up(tmp_path):
         sb3.close()
 
 
-def test_bound_ab_times_both_variants_and_restores_the_copies(tmp_path, monkeypatch):
-    """benchmarks/bound_ab.py in process, tiny: a row per case with both variants timed, and the losses'
-    bound copies back in place after it (the swapped variant is a patch, not a change to the code)."""
+@pytest.mark.parametrize("lever", ["bound", "actor_q2"])
+def test_lever_ab_times_both_variants_and_restores_the_code(tmp_path, monkeypatch, lever):
+    """benchmarks/lever_ab.py in process, tiny: a row per case with both variants timed, and the code as it
+    is after it (the losses' bound copies back in place, the TD3 loss's actor step on Q1 only): the
+    variant without the lever is a patch, not a change to the code."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     try:
-        import bound_ab
+        import lever_ab
     finally:
         sys.path.pop(0)
     from torchrl_robust.objectives import bound, robust_td3
+    from torchrl_robust.trainers.trainer import Trainer
 
+    built = []
+    monkeypatch.setattr(lever_ab, "Trainer", lambda *a, **k: built.append(Trainer(*a, **k)) or built[-1])
     out = tmp_path / "ab.json"
-    monkeypatch.setattr(sys, "argv", ["bound_ab.py", "--cases", "td3", "--blocks", "2", "--updates", "2",
-                                      "--out", str(out)])  # fmt: skip
-    bound_ab.main()
-    (row,) = json.loads(out.read_text())["rows"]
-    assert row["case"] == "td3" and len(row["bound_ms_blocks"]) == len(row["swapped_ms_blocks"]) == 2
+    monkeypatch.setattr(sys, "argv", ["lever_ab.py", "--lever", lever, "--cases", "td3", "--blocks", "2",
+                                      "--updates", "2", "--out", str(out)])  # fmt: skip
+    lever_ab.main()
+    with_, without, _ = lever_ab.LEVERS[lever]
+    payload = json.loads(out.read_text())
+    (row,) = payload["rows"]
+    assert payload["meta"]["lever"] == lever
+    assert row["case"] == "td3" and len(row[f"{with_}_ms_blocks"]) == len(row[f"{without}_ms_blocks"]) == 2
     assert row["ratio"] > 0 and row["ratio_range"][0] <= row["ratio"] <= row["ratio_range"][1]
     assert (
         robust_td3.bound_copies is bound.bound_copies
         and robust_td3.bound_or_swapped is bound.bound_or_swapped
     )
+    assert built and built[0].loss.actor_values_of_all_critics is False
 
 
 def test_the_design_pages_layers_are_the_layer_tests(site):

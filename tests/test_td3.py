@@ -134,6 +134,53 @@ def test_alpha_zero_without_adversary_is_td3loss_exactly(deactivate_vmap):
     assert meta["pred_value"].shape == (2, B)
 
 
+@pytest.mark.parametrize("adversary", ["none", "network", "vertex"])
+@pytest.mark.parametrize("deactivate_vmap", [False, True], ids=["vmap", "loop"])
+def test_actor_loss_without_the_other_critics_is_the_same_to_the_bit(adversary, deactivate_vmap):
+    """``actor_values_of_all_critics=False`` (the trainers' setting) leaves Q2 out of the actor step: the
+    loss and every gradient are those of the default, which runs every critic as TD3Loss does; only the
+    metadata shrinks to Q1's row."""
+    values, gradients, metas = [], [], []
+    for every in (True, False):
+        actor, critic, adv_net = nets()
+        adv = {"none": None, "network": adv_net, "vertex": VertexAdversaryModule(critic, SPEC, 0.3)}[
+            adversary
+        ]
+        loss = RobustTD3Loss(
+            actor, critic, adversary=adv, alpha=0.0 if adv is None else 0.3, action_spec=SPEC,
+            deactivate_vmap=deactivate_vmap, actor_values_of_all_critics=every,
+        )  # fmt: skip
+        loss.make_value_estimator(gamma=0.97)
+        value, meta = loss.loss_actor(batch(5, adversary=adversary == "network"))
+        value.backward()
+        params = [
+            *loss.actor_network_params.values(True, True),
+            *loss.qvalue_network_params.values(True, True),
+        ]
+        if adversary == "network":
+            params += list(loss.adversary_network_params.values(True, True))
+        values.append(value)
+        gradients.append([p.grad for p in params])
+        metas.append(meta["state_action_value_actor"])
+    torch.testing.assert_close(values[0], values[1], rtol=0, atol=0)
+    for ga, gb in zip(*gradients, strict=True):
+        assert (ga is None) == (gb is None)
+        if ga is not None:
+            torch.testing.assert_close(ga, gb, rtol=0, atol=0)
+    assert metas[0].shape == (2, B) and metas[1].shape == (1, B)
+    torch.testing.assert_close(metas[1], metas[0][:1], rtol=0, atol=0)
+    assert moved(list(loss.actor_network_params.values(True, True)))  # the actor did get a gradient
+
+
+def test_the_td3_algorithms_actor_step_runs_q1_only_in_a_loop(tmp_path):
+    """The trainers log no actor Q, so the algorithm's loss skips Q2 in the actor step."""
+    trainer = Trainer(compose_config([*TINY, "algo=td3", "algo.vmap_critics=false"]), tmp_path)
+    assert trainer.loss.deactivate_vmap and not trainer.loss.actor_values_of_all_critics
+    td = trainer.env.rollout(20, break_when_any_done=False)
+    _, meta = trainer.loss.loss_actor(td)
+    assert meta["state_action_value_actor"].shape == (1, 20)
+
+
 def test_loop_critics_read_every_optimiser_and_target_step():
     """In a loop the target and detached critics are module copies bound to the loss's storage (no swap
     per call): three Adam and target steps later they still give TD3Loss's numbers to the bit, a deep

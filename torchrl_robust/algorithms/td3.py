@@ -95,6 +95,8 @@ class _TD3Family:
             noise_clip=self.cfg.noise_clip * half_width,
             loss_function="l2",  # Fujimoto's MSE (and TorchRL's sota TD3 config), as the DDPG losses
             deactivate_vmap=critics_in_a_loop(self.cfg.vmap_critics, critic),
+            # the trainers log no actor Q: in a loop, Q2 is not run for the actor step's metadata
+            actor_values_of_all_critics=False,
         )
         loss.make_value_estimator(gamma=gamma)
         return loss

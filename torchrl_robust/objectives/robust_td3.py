@@ -175,6 +175,11 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
             gives one value per action dimension (registered as a buffer, so it follows the
             loss's device).
         noise_clip: the smoothing noise's clip, in the same units (a tensor too).
+        actor_values_of_all_critics: ``True`` (default, as ``TD3Loss``): the actor loss runs every
+            critic, for its metadata's ``state_action_value_actor`` (one row per critic).
+            ``False``: with ``deactivate_vmap`` it runs Q1 only, the one its loss reads, and the
+            metadata holds Q1's row; the loss and every gradient are the same to the bit, one
+            critic forward cheaper per actor step (the trainers' setting: they log no actor Q).
 
     The other keyword arguments (``num_qvalue_nets``, ``loss_function``, ``delay_actor``,
     ``delay_qvalue``, ``gamma``, ``priority_key``, ``separate_losses``, ``reduction``,
@@ -257,6 +262,7 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         reduction: str | None = None,
         deactivate_vmap: bool = False,
         use_prioritized_weights: str | bool = "auto",
+        actor_values_of_all_critics: bool = True,
     ) -> None:
         for name, value in (("policy_noise", policy_noise), ("noise_clip", noise_clip)):
             if bool((torch.as_tensor(value) < 0).any()):
@@ -290,6 +296,7 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
                 delattr(self, name)
                 self.register_buffer(name, value.detach().clone().to(self.max_action))
         self.delay_adversary = delay_adversary
+        self.actor_values_of_all_critics = actor_values_of_all_critics
         self.__dict__["_target_vertex_search"] = None
         bind_adversary(
             self, adversary, critic=self.qvalue_network, alpha=alpha, delay_adversary=delay_adversary
@@ -467,16 +474,20 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
             td.set(keys.action, mix_actions(td.get(keys.action), adversary, self._alpha))
         # the loss on Q1 only, as TD3Loss's; the other critics for the metadata TD3Loss reports. In one vmap
         # call (TD3Loss's default: one batched kernel on a GPU) the backward also runs through them, carrying
-        # zeros; with ``deactivate_vmap`` (a loop, faster on a CPU) they run without a graph instead. Either
-        # way each critic runs as TD3Loss runs it, so the numbers are its own to the bit.
+        # zeros; with ``deactivate_vmap`` (a loop, faster on a CPU) they run without a graph instead, or not
+        # at all when no one reads their values. Either way each critic runs as TD3Loss runs it, so the
+        # numbers are its own to the bit (vmap over Q1 alone would round differently from vmap over both).
         params = self._cached_detach_qvalue_network_params
         if self.deactivate_vmap:
             bound = self._bound_critics("detached")
-            with torch.no_grad():
-                others = self._critics(td.detach(), params[1:], bound and bound[1:])
-            q = torch.cat([self._critics(td, params[:1], bound and bound[:1]), others])
+            q = self._critics(td, params[:1], bound and bound[:1])
+            if self.actor_values_of_all_critics:
+                with torch.no_grad():
+                    others = self._critics(td.detach(), params[1:], bound and bound[1:])
+                q = torch.cat([q, others])
         else:
             q = self._critics(td, params)
+            q = q if self.actor_values_of_all_critics else q[:1]
         metadata = {"state_action_value_actor": q.detach()}
         loss_actor = self._reduce_loss(-q[0], tensordict=tensordict, weights=weights)
         self._clear_all_weakrefs(tensordict)

@@ -1,15 +1,24 @@
-"""What the bound copies (``torchrl_robust.objectives.bound``) save: a trainer's update with them, without.
+"""One lever's saving per update, on the same trainer in one process: the code with it, and without.
 
-    python benchmarks/bound_ab.py --cases ddpg,ar_ddpg_1,ear_ddpg,td3,ar_td3_1,ear_td3,sac,ar_sac_1,ear_sac \
-        --blocks 8 --updates 25 --out benchmarks/results_bound_ab_cpu.json
+    python benchmarks/lever_ab.py --lever bound --blocks 8 --updates 25 \
+        --out benchmarks/results_bound_ab_cpu.json
+    python benchmarks/lever_ab.py --lever actor_q2 --cases td3,ar_td3_1,ear_td3 --blocks 8 --updates 25 \
+        --out benchmarks/results_actor_q2_ab_cpu.json
 
 Each case is a real trainer at ``run.py``'s defaults (Hopper-v4, one torch thread, a buffer of 1,000 random
 frames). The two variants run in the same process on the same trainer, in alternating blocks of
 ``--updates`` gradient steps (the order flips every block), so the VM's drift from minute to minute falls
-on both: *bound* is the code as it is; *swapped* patches the losses' ``bound_or_swapped`` /
-``bound_copies`` so that every parameter set is swapped into its network for each call (the code before
-the copies; both compute the same numbers to the bit, ``tests/test_bound.py``). The ratio is the median
-over blocks of bound / swapped. This is a benchmark, not a test: it prints numbers and writes JSON.
+on both. The ratio is the median over blocks of with / without. The levers (both compute the same numbers
+to the bit: ``tests/test_bound.py``, ``tests/test_td3.py``):
+
+- ``bound``: *bound* is the code as it is; *swapped* patches the losses' ``bound_or_swapped`` /
+  ``bound_copies`` so that every parameter set is swapped into its network for each call (the code before
+  the copies).
+- ``actor_q2``: *q1_only* is the TD3 family's loss as the algorithms build it
+  (``actor_values_of_all_critics=False``: the actor step runs Q1 only); *all_critics* also runs Q2 for the
+  actor step's metadata, as ``TD3Loss`` does.
+
+This is a benchmark, not a test: it prints numbers and writes JSON.
 """
 
 from __future__ import annotations
@@ -55,11 +64,23 @@ def _swapped(loss, name, network, params):
         yield network
 
 
-def _use_bound(on: bool) -> None:
+def _use_bound(trainer: Trainer, on: bool) -> None:
     for module, names in _PATCHED.items():
         for name, original in names.items():
             swapped = _swapped if name == "bound_or_swapped" else (lambda *args, **kwargs: None)
             setattr(module, name, original if on else swapped)
+
+
+def _q1_only(trainer: Trainer, on: bool) -> None:
+    if not hasattr(trainer.loss, "actor_values_of_all_critics"):
+        raise SystemExit(
+            f"--lever actor_q2 is a TD3-family lever; {trainer.algorithm.label} has no such switch"
+        )
+    trainer.loss.actor_values_of_all_critics = not on
+
+
+# lever: (the variant with it, the variant without, the switch)
+LEVERS = {"bound": ("bound", "swapped", _use_bound), "actor_q2": ("q1_only", "all_critics", _q1_only)}
 
 
 def main() -> None:
@@ -67,6 +88,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    parser.add_argument("--lever", choices=list(LEVERS), default="bound")
     parser.add_argument("--cases", default=",".join(CASES))
     parser.add_argument("--blocks", type=int, default=8)
     parser.add_argument("--updates", type=int, default=25, help="gradient steps per block and variant")
@@ -76,6 +98,7 @@ def main() -> None:
     if unknown := [n for n in names if n not in CASES]:
         parser.error(f"unknown case(s) {unknown}; choose from {list(CASES)}")
     torch.set_num_threads(1)
+    with_, without, switch = LEVERS[args.lever]
     trainers = {}
     for name in names:
         cfg = compose_config(
@@ -84,43 +107,48 @@ def main() -> None:
         trainer = Trainer(cfg, Path(tempfile.mkdtemp()))
         trainer.buffer.extend(trainer.env.rollout(1000, break_when_any_done=False).reshape(-1))
         for on in (True, False):  # warm both paths (the copies are built on first use)
-            _use_bound(on)
+            switch(trainer, on)
             for _ in range(20):
                 trainer.update(trainer.buffer.sample())
         trainers[name] = trainer
-    ms = {name: {"bound": [], "swapped": []} for name in names}
+    ms = {name: {with_: [], without: []} for name in names}
     for block in range(args.blocks):
         for name, trainer in trainers.items():
             for on in (True, False) if block % 2 == 0 else (False, True):
-                _use_bound(on)
+                switch(trainer, on)
                 started = time.perf_counter()
                 for _ in range(args.updates):
                     trainer.update(trainer.buffer.sample())
-                ms[name]["bound" if on else "swapped"].append(
+                ms[name][with_ if on else without].append(
                     (time.perf_counter() - started) / args.updates * 1e3
                 )
-    _use_bound(True)
+    for trainer in trainers.values():
+        switch(trainer, True)  # the code as it is
     rows = []
-    print(f"Hopper-v4, cpu, 1 thread, {args.blocks} alternating blocks x {args.updates} updates per variant")
-    print(f"{'case':10s} {'bound ms':>9s} {'swapped ms':>11s} {'ratio':>6s}  per-block range")
+    print(
+        f"Hopper-v4, cpu, 1 thread, lever {args.lever}: "
+        f"{args.blocks} alternating blocks x {args.updates} updates"
+    )
+    print(f"{'case':10s} {with_ + ' ms':>14s} {without + ' ms':>14s} {'ratio':>6s}  per-block range")
     for name in names:
-        ratios = [b / s for b, s in zip(ms[name]["bound"], ms[name]["swapped"], strict=True)]
+        ratios = [b / s for b, s in zip(ms[name][with_], ms[name][without], strict=True)]
         row = {
             "case": name,
-            "bound_ms": statistics.median(ms[name]["bound"]),
-            "swapped_ms": statistics.median(ms[name]["swapped"]),
+            f"{with_}_ms": statistics.median(ms[name][with_]),
+            f"{without}_ms": statistics.median(ms[name][without]),
             "ratio": statistics.median(ratios),
             "ratio_range": [min(ratios), max(ratios)],
-            "bound_ms_blocks": ms[name]["bound"],
-            "swapped_ms_blocks": ms[name]["swapped"],
+            f"{with_}_ms_blocks": ms[name][with_],
+            f"{without}_ms_blocks": ms[name][without],
         }
         rows.append(row)
         print(
-            f"{name:10s} {row['bound_ms']:9.2f} {row['swapped_ms']:11.2f} {row['ratio']:6.3f}  "
+            f"{name:10s} {row[with_ + '_ms']:14.2f} {row[without + '_ms']:14.2f} {row['ratio']:6.3f}  "
             f"[{min(ratios):.3f}, {max(ratios):.3f}]"
         )
     if args.out:
         meta = {
+            "lever": args.lever,
             "env": "Hopper-v4",
             "threads": 1,
             "blocks": args.blocks,
