@@ -10,6 +10,7 @@ from torchrl_robust.evaluation.stats import (
     aggregate_intervals,
     compare_across_seeds,
     detectable_difference,
+    equivalence_margin,
     holm_adjust,
     performance_profiles,
     permutation_min_runs,
@@ -50,6 +51,27 @@ def test_detectable_difference_has_the_requested_power():
     assert math.isnan(detectable_difference(sd, 1))
     # statsmodels' root finder can answer the negative root of the two-sided power: the difference is |d|
     assert detectable_difference(1185.0859521146167, 144, alpha=0.05 / 7) == pytest.approx(496.398, abs=1e-3)
+
+
+def test_equivalence_margin_gives_statsmodels_tost_its_power():
+    """At the margin it returns, statsmodels' TOST (ttost_ind) on equal means shows equivalence in at least
+    about 80% of simulated studies (600 here: 0.75 allows their noise); at 0.7 of that margin, in about a
+    third (the bound is not loose)."""
+    from statsmodels.stats.weightstats import ttost_ind
+
+    rng = np.random.default_rng(0)
+    for n in (6, 12):
+        margin = equivalence_margin(1.0, n)
+        shown = {}
+        for scale in (1.0, 0.7):
+            hits = 0
+            for _ in range(600):
+                x, y = rng.normal(size=n), rng.normal(size=n)
+                hits += ttost_ind(x, y, -scale * margin, scale * margin, usevar="pooled")[0] < 0.05
+            shown[scale] = hits / 600
+        assert shown[1.0] >= 0.75 and shown[0.7] < 0.5, (n, margin, shown)  # about 0.80 and 0.33
+    assert equivalence_margin(1.0, 24) < equivalence_margin(1.0, 8)
+    assert math.isnan(equivalence_margin(1.0, 1))
 
 
 def test_runs_needed_is_the_fewest_runs_whose_detectable_difference_reaches_it():

@@ -25,6 +25,7 @@ __all__ = [
     "compare_across_seeds",
     "detectable_difference",
     "effect_size",
+    "equivalence_margin",
     "holm_adjust",
     "mean_ci",
     "performance_profiles",
@@ -195,6 +196,28 @@ def detectable_difference(
     d = power_.TTestIndPower().solve_power(effect_size=None, nobs1=n, alpha=alpha, power=power, ratio=m / n)
     # statsmodels answers a 1-element array, not a scalar, when its fallback root finder ran (large n); and
     # its root finder can land on the negative root of the two-sided power, -d: the difference is |d|·sd
+    return abs(float(np.squeeze(d))) * float(sd)
+
+
+def equivalence_margin(sd: float, n: int, *, alpha: float = 0.05, power: float = 0.8) -> float:
+    """The smallest margin ±Δ a TOST on n vs n runs shows with ``power`` when the means agree.
+
+    The two one-sided t tests (TOST, as statsmodels' ``ttost_ind``) each at level ``alpha``;
+    equivalence is shown when both reject. With the true difference 0 the two rejections fail on
+    opposite tails, so the TOST's power is at least ``2·p₁ - 1``, ``p₁`` one one-sided test's
+    power at effect Δ / sd (statsmodels' ``TTestIndPower``, Student-t exact): Δ is the margin at
+    which that bound reaches ``power``, so a study sized by it has at least that power. State the
+    margin before the runs: a margin chosen after them is no test. NaN below 2 runs a side.
+
+    Examples:
+        >>> round(equivalence_margin(356.0, 8)), round(equivalence_margin(356.0, 24))
+        (548, 305)
+    """
+    if n < 2 or not sd == sd:
+        return math.nan
+    one_sided = (1 + power) / 2
+    ttest = _require("statsmodels.stats.power").TTestIndPower()
+    d = ttest.solve_power(effect_size=None, nobs1=n, alpha=alpha, power=one_sided, alternative="larger")
     return abs(float(np.squeeze(d))) * float(sd)
 
 
