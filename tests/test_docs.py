@@ -328,3 +328,38 @@ def test_the_results_pages_cost_table_is_the_benchmarks():
     page = _page("studies.md").splitlines()
     assert f"| s / 1k steps | {seconds} |" in page
     assert f"| / AR-DDPG 1:1 | {ratios} |" in page
+
+
+def test_the_third_editions_design_tables_are_its_scripts_output():
+    """docs/results/hopper-v4-v3/DESIGN.md: the power and budget tables are design_numbers.py's output from
+    the committed records, and the prose numbers that quote them or the records agree."""
+    sys.path.insert(0, str(ROOT / "docs" / "results" / "hopper-v4-v3"))
+    try:
+        import design_numbers
+    finally:
+        sys.path.pop(0)
+    text = (ROOT / "docs" / "results" / "hopper-v4-v3" / "DESIGN.md").read_text()
+    for name, table in design_numbers.rendered().items():
+        assert f"<!-- {name} table -->\n{table}\n<!-- end of {name} table -->" in text, name
+    prose = " ".join(text.split())
+    total = design_numbers.budget_table()[-3]
+    full, reduced = (float(x) for x in re.findall(r"\*\*\d+\*\* \((\d+) h of two cores\)", total)[:2])
+    quoted = f"the reduced plan needs about {reduced:.0f} (the budget table's totals), and the full one about"
+    assert f"{quoted} {full:.0f}" in prose
+    # the rows whose TOST margin at 8 vs 8 is inside the ±300 margin fixed in advance: the one named
+    inside = [
+        r.split(" | ")[:2] for r in design_numbers.power_table()[2:] if float(r.split(" | ")[5][1:]) <= 300
+    ]
+    assert inside == [["| EAR-TD3 − AR-TD3 (1:1)", "worst cell"]]
+    assert (
+        "margin ±300 return" in prose
+        and "only EAR-TD3 − AR-TD3(1:1)'s worst cell, SD 85, is inside it" in prose
+    )
+    bench = {
+        r["case"]: r["sec_per_1k_median"] for r in json.loads(design_numbers.BENCHMARK.read_text())["rows"]
+    }
+    assert f"EAR-DDPG / AR-DDPG(1:1) = {bench['ear'] / bench['ar_1_extra']:.2f}" in prose
+    runs = json.loads(design_numbers.MAIN_JOB.read_text())["runs"]
+    hopping = sorted(r["return"] for r in runs if r["seed"] in (0, 1) and r["hops"])
+    assert f"returned {hopping[0]:,.0f}–{hopping[-1]:,.0f}" in prose
+    assert design_numbers.FAMILY == 6 and "Holm over all six" in prose
