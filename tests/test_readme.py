@@ -143,15 +143,16 @@ def test_readmes_reference_parity_prose_is_the_generated_curves():
 
 def test_readmes_main_job_sentence_is_the_record():
     """The front page's main-job sentence, rebuilt from record_main's result.json and metrics.csv (not
-    from main_job.json, which the learning README's table must equal line for line)."""
+    from main_job.json, which the learning README's table must equal line for line), and issue 33's
+    verdict on it once every setting has its three seeds."""
     learning = ROOT / "docs" / "results" / "learning"
     data = json.loads((learning / "main_job.json").read_text())
     page = (learning / "README.md").read_text()
     assert data["markdown"] and all(line in page for line in data["markdown"])
     text = " ".join((ROOT / "README.md").read_text().split())
-    excluding = 0
+    excluding, verdicts, drops = 0, [], []
     for setting, label in (("ear_ddpg", "EAR-DDPG"), ("ar_ddpg_1", "AR-DDPG(1:1)")):
-        parts, hops, moves = [], 0, []
+        parts, hops, moves, ratios = [], 0, [], []
         runs = sorted((learning / "record_main" / setting).glob("seed-*"), key=lambda p: int(p.name[5:]))
         assert runs, setting
         for run in runs:
@@ -172,11 +173,24 @@ def test_readmes_main_job_sentence_is_the_record():
             )
             moves.append(f"{ret:,.0f} → {result['final_eval_return_vertex_adversary']:,.0f}")
             excluding += lo > 0 or hi < 0
+            ratios.append(result["final_q_bias_ratio"])
+            drops.append(result["final_attack_drop"])
         assert f"{label} {hops} of {len(runs)} hop ({'; '.join(parts)})" in text, label
-        # "The own-critic attack at α = 0.1 moves the returns EAR-DDPG a → b and c → d, ..."
-        assert f"{label} {' and '.join(moves)}" in text, label
+        # "The own-critic attack at α = 0.1 moves the returns EAR-DDPG a → b, c → d and e → f, ..."
+        listed = moves[0] if len(moves) == 1 else ", ".join(moves[:-1]) + " and " + moves[-1]
+        assert f"{label} {listed}" in text, label
+        verdicts.append((label, hops, len(runs), statistics.median(ratios)))
+    negative = sum(d < 0 for d in drops)
+    assert f"{negative} of the {len(drops)} drops are negative" in text
     if excluding == 0:
         assert "no run's paired interval excludes 0" in text
+    if all(n >= 3 for _, _, n, _ in verdicts):
+        met = all(h >= 2 and q <= 2 for _, h, _, q in verdicts)
+        each = "; ".join(f"{label}: {h} of {n} hop, median Q/MC {q:.2f}" for label, h, n, q in verdicts)
+        target = "Issue 33's target (at least 2 of 3 seeds hop in each, median Q/MC ≤ 2)"
+        assert f"{target} is {'met' if met else 'not met'}: {each}." in text
+    else:
+        assert "waits on the third seed of each" in text
 
 
 def test_benchmarks_readmes_cost_table_and_its_prose_are_the_jsons():
