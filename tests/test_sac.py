@@ -557,6 +557,11 @@ def test_moves_reach_the_bounds_and_keep_the_tie():
     )
     out = loss(batch().apply(lambda x: x.double() if x.is_floating_point() else x))
     assert out["loss_qvalue"].dtype == torch.float64 and torch.isfinite(out["loss_qvalue"])
+    # the meta device: the module's own tensors stay behind in a move, and `.data =` cannot change their
+    # type, so the tie gives the module new parameters on Q1's storage
+    loss.to("meta")
+    assert {p.device.type for p in critic.parameters()} == {"meta"}
+    assert loss.collection_adversary.low.device.type == "meta"
 
 
 def test_temperature_is_per_seed_on_a_stacked_critic():

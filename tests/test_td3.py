@@ -449,6 +449,18 @@ def test_critic_module_is_tied_to_the_trained_q1():
     assert not torch.equal(targets[key], loss.target_qvalue_network_params[key])
 
 
+def test_a_move_to_the_meta_device_re_ties_the_critic_module():
+    """``loss.to("meta")`` (how a model is sized without memory) leaves the module's own tensors behind,
+    and ``.data =`` cannot change a tensor's type: the tie gives the module new parameters on Q1's
+    storage instead, so the module, Q1 and the vertex box all end on the meta device."""
+    actor, critic, _ = nets(5)
+    loss = ear_loss(actor, critic, 0.1).to("meta")
+    assert {p.device.type for p in critic.parameters()} == {"meta"}
+    assert loss.qvalue_network_params["module", "0", "weight"].device.type == "meta"
+    assert all(isinstance(p, torch.nn.Parameter) for p in critic.parameters())
+    assert loss.vertex_adversary.low.device.type == loss._target_vertex_search.high.device.type == "meta"
+
+
 def test_errors_and_box_defaults():
     actor, critic, adversary = nets()
     with pytest.raises(ValueError, match="got no adversary"):

@@ -87,6 +87,20 @@ class _MinOfCritics(TensorDictModuleBase):
         return tensordict
 
 
+def _replace_module_tensor(
+    module: torch.nn.Module, key: NestedKey, old: torch.Tensor, new: torch.Tensor
+) -> None:
+    """Puts ``new`` where ``module`` holds ``old`` (at ``key``): a new Parameter, or the buffer itself."""
+    *path, name = (key,) if isinstance(key, str) else key
+    owner = module
+    for part in path:
+        owner = getattr(owner, part)
+    if name in owner._parameters:
+        owner._parameters[name] = torch.nn.Parameter(new, requires_grad=old.requires_grad)
+    else:
+        owner._buffers[name] = new
+
+
 def search_like(
     vertex: VertexAdversaryModule,
     twin_min: TensorDictModuleBase,
@@ -327,7 +341,12 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
                 continue
             if tensor.shape != q1.get(key).shape:
                 raise RuntimeError(f"cannot tie {key}: {tuple(tensor.shape)} vs {tuple(q1.get(key).shape)}")
-            tensor.data = q1.get(key)
+            try:
+                tensor.data = q1.get(key)  # the same Parameter object, now a view of Q1
+            except RuntimeError:
+                # ``.data =`` cannot change a tensor's type (``loss.to("meta")``, which leaves the module's
+                # own tensors behind): the module gets a new Parameter (or buffer) on Q1's storage instead
+                _replace_module_tensor(self.qvalue_network, key, tensor, q1.get(key))
 
     def _apply(self, fn, *args, **kwargs):
         # ``loss.to(device)`` / ``loss.double()``: the vertex modules are not submodules (they
