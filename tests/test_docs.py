@@ -346,6 +346,9 @@ def test_the_third_editions_design_tables_are_its_scripts_output():
     full, reduced = (float(x) for x in re.findall(r"\*\*\d+\*\* \((\d+) h of two cores\)", total)[:2])
     quoted = f"the reduced plan needs about {reduced:.0f} (the budget table's totals), and the full one about"
     assert f"{quoted} {full:.0f}" in prose
+    assert any(" | **no** | " in row for row in design_numbers.budget_table()), (
+        "the prose names overrunning rows"
+    )
     # the rows whose TOST margin at 8 vs 8 is inside the ±300 margin fixed in advance: the one named
     inside = [
         r.split(" | ")[:2] for r in design_numbers.power_table()[2:] if float(r.split(" | ")[5][1:]) <= 300

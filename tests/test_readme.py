@@ -150,7 +150,7 @@ def test_readmes_main_job_sentence_is_the_record():
     page = (learning / "README.md").read_text()
     assert data["markdown"] and all(line in page for line in data["markdown"])
     text = " ".join((ROOT / "README.md").read_text().split())
-    excluding, verdicts, drops = 0, [], []
+    excluding, verdicts, drops, fallers = 0, [], [], []
     for setting, label in (("ear_ddpg", "EAR-DDPG"), ("ar_ddpg_1", "AR-DDPG(1:1)")):
         parts, hops, moves, ratios = [], 0, [], []
         runs = sorted((learning / "record_main" / setting).glob("seed-*"), key=lambda p: int(p.name[5:]))
@@ -175,6 +175,8 @@ def test_readmes_main_job_sentence_is_the_record():
             excluding += lo > 0 or hi < 0
             ratios.append(result["final_q_bias_ratio"])
             drops.append(result["final_attack_drop"])
+            if setting == "ear_ddpg" and gait != "hops":
+                fallers.append((ret, length))
         assert f"{label} {hops} of {len(runs)} hop ({'; '.join(parts)})" in text, label
         # "The own-critic attack at α = 0.1 moves the returns EAR-DDPG a → b, c → d and e → f, ..."
         listed = moves[0] if len(moves) == 1 else ", ".join(moves[:-1]) + " and " + moves[-1]
@@ -185,6 +187,15 @@ def test_readmes_main_job_sentence_is_the_record():
     if excluding == 0:
         assert "no run's paired interval excludes 0" in text
     if all(n >= 3 for _, _, n, _ in verdicts):
+        # the learning README's verdict paragraph, from the same runs
+        prose = " ".join(page.split())
+        for label, h, n, q in verdicts:
+            assert f"{label} ({h} of {n} hop, median Q/MC {q:.2f}" in prose, label
+        assert f"{negative} of the {len(drops)} are negative" in prose
+        lengths = sorted(length for _, length in fallers)
+        per_step = sorted(ret / length for ret, length in fallers)
+        falls = f"fall after {lengths[0]:.0f}-{lengths[-1]:.0f} steps"
+        assert f"({per_step[0]:.2f}-{per_step[-1]:.2f} a step) and {falls}" in prose
         met = all(h >= 2 and q <= 2 for _, h, _, q in verdicts)
         each = "; ".join(f"{label}: {h} of {n} hop, median Q/MC {q:.2f}" for label, h, n, q in verdicts)
         target = "Issue 33's target (at least 2 of 3 seeds hop in each, median Q/MC ≤ 2)"
