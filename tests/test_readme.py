@@ -360,3 +360,46 @@ def test_benchmarks_readmes_sb3_table_and_its_prose_are_the_json():
     defaults = json.loads((ROOT / "benchmarks" / "results_hopper_cpu.json").read_text())["rows"]
     ddpg = next(r for r in defaults if r["case"] == "ddpg")["sec_per_1k_median"]
     assert f"DDPG {rows['ddpg']['sec_per_1k_median']:.2f} here against {ddpg:.2f} there" in prose
+
+
+def test_benchmarks_readmes_every_family_beside_sb3_is_the_json():
+    """The one interleaved run of every family beside SB3: the table's rows, the medians and per-round pairs
+    against SB3, issue 38's verdict, and the robust and SAC families' costs, all from the JSON."""
+    text = (ROOT / "benchmarks" / "README.md").read_text()
+    prose = " ".join(text.split())
+    rows = {
+        r["case"]: r
+        for r in json.loads((ROOT / "benchmarks" / "results_hopper_cpu_families_sb3.json").read_text())[
+            "rows"
+        ]
+    }
+    cost = {case: r["sec_per_1k_median"] for case, r in rows.items()}
+    td3_sb3, ddpg_sb3, ar1 = cost["sb3_td3"], cost["sb3_ddpg"], cost["ar_1_extra"]
+    for case, r in rows.items():
+        m = cost[case]
+        cells = f"| {m:.2f} ({r['sec_per_1k_min']:.2f}–{r['sec_per_1k_max']:.2f}) | {m / td3_sb3:.2f} | "
+        assert cells + f"{m / ddpg_sb3:.2f} | {m / ar1:.2f} |" in text, case
+    medians = {c: rows[c]["ratio_to_sb3"] for c in ("td3", "ddpg")}
+    assert f"**TD3 / SB3 {medians['td3']:.2f} and DDPG / SB3 {medians['ddpg']:.2f}** (medians over" in prose
+    for case, label in (("td3", "TD3 / SB3"), ("ddpg", "DDPG / SB3")):
+        pairs = [a / b for a, b in zip(rows[case]["rounds"], rows[f"sb3_{case}"]["rounds"], strict=True)]
+        below = sum(p <= 1 for p in pairs)
+        assert (
+            f"{label} {statistics.median(pairs):.2f} ({min(pairs):.2f}–{max(pairs):.2f}, {below} of "
+            f"{len(pairs)} rounds ≤ 1)" in prose
+        ), label
+    met = all(m <= 1.0 for m in medians.values())
+    assert f"is {'met' if met else 'not met'} in this run" in prose
+    assert (
+        f"AR-TD3 1:1 {cost['ar_td3_1']:.2f} and EAR-TD3 {cost['ear_td3']:.2f} s / 1k steps "
+        f"({cost['ar_td3_1'] / td3_sb3:.2f}× and {cost['ear_td3'] / td3_sb3:.2f}× SB3's TD3)" in prose
+    )
+    assert (
+        f"EAR-DDPG / AR-DDPG 1:1 is {cost['ear'] / ar1:.2f} and EAR-TD3 / AR-TD3 1:1 "
+        f"{cost['ear_td3'] / cost['ar_td3_1']:.2f}" in prose
+    )
+    sac = ", ".join(f"{cost[c] / cost['td3']:.2f}×" for c in ("sac", "ar_sac_1")) + " and "
+    assert (
+        f"SAC {cost['sac']:.2f}, AR-SAC 1:1 {cost['ar_sac_1']:.2f} and EAR-SAC {cost['ear_sac']:.2f} s / 1k "
+        f"steps ({sac}{cost['ear_sac'] / cost['td3']:.2f}× the project's TD3)" in prose
+    )
