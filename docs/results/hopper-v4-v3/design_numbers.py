@@ -6,8 +6,8 @@
 Inputs, all in git: the second edition's report (``docs/results/hopper-v4/results.json``: each planned
 pair's pooled SD per score), the main job at today's defaults (``docs/results/learning/main_job.json``:
 the spread of today's policies, and each run's own s / 1k steps, evaluations included) and the quiet
-benchmark at today's defaults (``benchmarks/results_hopper_cpu.json``). ``tests/test_docs.py`` keeps
-DESIGN.md's tables this script's output.
+benchmark at today's defaults (``benchmarks/results_hopper_cpu_families_sb3.json``, after the levers).
+``tests/test_docs.py`` keeps DESIGN.md's tables this script's output.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
 V2 = ROOT / "docs" / "results" / "hopper-v4" / "results.json"
 MAIN_JOB = ROOT / "docs" / "results" / "learning" / "main_job.json"
-BENCHMARK = ROOT / "benchmarks" / "results_hopper_cpu.json"
+BENCHMARK = ROOT / "benchmarks" / "results_hopper_cpu_families_sb3.json"
 
 SEEDS = 8
 FEW_SEEDS = 5  # the smallest plan the design weighs
