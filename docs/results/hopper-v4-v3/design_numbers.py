@@ -19,7 +19,9 @@ import statistics
 import sys
 from pathlib import Path
 
-from torchrl_robust.evaluation.stats import detectable_difference, equivalence_margin, runs_needed
+import numpy as np
+
+from torchrl_robust.evaluation.stats import _pooled_sd, detectable_difference, equivalence_margin, runs_needed
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[2]
@@ -50,11 +52,6 @@ MAIN_JOB_CASES = {"ear_ddpg": "ear", "ar_ddpg_1": "ar_1_extra"}
 SESSION_TRAINING_H = 2.5  # a job must finish inside its session (the second edition's rule)
 
 
-def _pooled_sd(groups: list[list[float]]) -> float:
-    num = sum((len(g) - 1) * statistics.variance(g) for g in groups if len(g) > 1)
-    return (num / sum(len(g) - 1 for g in groups if len(g) > 1)) ** 0.5
-
-
 def _power_row(pair: str, score: str, sd: float, source: str) -> str:
     holm = 0.05 / FAMILY
     detectable = (
@@ -80,8 +77,8 @@ def power_table() -> list[str]:
                 _power_row(f"{first} − {second}", label, sd[(first, second, metric)], "second edition")
             )
     runs = json.loads(MAIN_JOB.read_text())["runs"]
-    groups = [[r["return"] for r in runs if r["variant"] == v] for v in MAIN_JOB_CASES]
-    s = _pooled_sd(groups)
+    groups = [np.array([r["return"] for r in runs if r["variant"] == v]) for v in MAIN_JOB_CASES]
+    s = float(_pooled_sd(*groups))
     n = "+".join(str(len(g)) for g in groups)
     rows.append(
         _power_row("EAR-DDPG − AR-DDPG (1:1)", "nominal return", s, f"main job, today's defaults, {n} runs")
@@ -89,9 +86,12 @@ def power_table() -> list[str]:
     return rows
 
 
-def in_run_factor() -> tuple[float, list[float]]:
+def _benchmark() -> dict[str, float]:
+    return {r["case"]: r["sec_per_1k_median"] for r in json.loads(BENCHMARK.read_text())["rows"]}
+
+
+def in_run_factor(bench: dict[str, float]) -> tuple[float, list[float]]:
     """The main job's own s / 1k steps (evaluations included, beside another job) over the benchmark's."""
-    bench = {r["case"]: r["sec_per_1k_median"] for r in json.loads(BENCHMARK.read_text())["rows"]}
     runs = json.loads(MAIN_JOB.read_text())["runs"]
     factors = [r["sec_per_1k_steps"] / bench[MAIN_JOB_CASES[r["variant"]]] for r in runs]
     return statistics.median(factors), factors
@@ -99,8 +99,8 @@ def in_run_factor() -> tuple[float, list[float]]:
 
 def budget_table() -> list[str]:
     """The budget table's rows: hours per run and core-hours per plan, then the factor's note."""
-    bench = {r["case"]: r["sec_per_1k_median"] for r in json.loads(BENCHMARK.read_text())["rows"]}
-    factor, factors = in_run_factor()
+    bench = _benchmark()
+    factor, factors = in_run_factor(bench)
     learning_k = (FRAMES - RANDOM_FRAMES) / 1000
     rows = [
         f"| setting | benchmark s / 1k (quiet) | × in-run factor {factor:.2f} "
