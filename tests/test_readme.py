@@ -390,6 +390,16 @@ def test_benchmarks_readmes_every_family_beside_sb3_is_the_json():
         ), label
     met = all(m <= 1.0 for m in medians.values())
     assert f"is {'met' if met else 'not met'} in this run" in prose
+    spread = max(r["sec_per_1k_max"] / r["sec_per_1k_min"] for r in rows.values())
+    assert f"a case's rounds span up to {spread:.1f}× here" in prose
+    before = [
+        json.loads((ROOT / "benchmarks" / f"results_sb3_hopper_cpu_bound_{i}.json").read_text())["rows"]
+        for i in (1, 2)
+    ]
+    earlier = " and ".join(
+        f"{next(r for r in run if r['case'] == 'td3')['ratio_to_sb3']:.2f}" for run in before
+    )
+    assert f"the two runs before the actor-step lever read TD3 / SB3 {earlier}" in prose
     assert (
         f"AR-TD3 1:1 {cost['ar_td3_1']:.2f} and EAR-TD3 {cost['ear_td3']:.2f} s / 1k steps "
         f"({cost['ar_td3_1'] / td3_sb3:.2f}× and {cost['ear_td3'] / td3_sb3:.2f}× SB3's TD3)" in prose
@@ -403,3 +413,33 @@ def test_benchmarks_readmes_every_family_beside_sb3_is_the_json():
         f"SAC {cost['sac']:.2f}, AR-SAC 1:1 {cost['ar_sac_1']:.2f} and EAR-SAC {cost['ear_sac']:.2f} s / 1k "
         f"steps ({sac}{cost['ear_sac'] / cost['td3']:.2f}× the project's TD3)" in prose
     )
+
+
+def test_learning_readmes_seed_2_curves_are_the_metrics():
+    """The learning README's words on the seed-2 runs' gaits at named 20k marks, from their metrics.csv."""
+    learning = ROOT / "docs" / "results" / "learning"
+    prose = " ".join((learning / "README.md").read_text().split())
+
+    def gaits(setting: str) -> dict[int, tuple[str, float, float]]:
+        rows = [ln.split(",") for ln in (learning / "record_main" / setting / "seed-2" / "metrics.csv")
+                .read_text().splitlines()[1:]]  # fmt: skip
+        ret = {int(f): float(v) for f, k, v in rows if k == "eval/return"}
+        length = {int(f): float(v) for f, k, v in rows if k == "eval/episode_length"}
+        out = {}
+        for f in ret:
+            per = ret[f] / length[f]
+            out[f] = ("hops" if length[f] > 500 and per > 2 else "stands" if length[f] > 500 else "falls",
+                      length[f], per)  # fmt: skip
+        return out
+
+    ear, ar = gaits("ear_ddpg"), gaits("ar_ddpg_1")
+    assert [ear[f][0] for f in (140_000, 160_000)] == ["stands", "stands"]
+    assert all(g == "falls" for f, (g, _, _) in ear.items() if f > 160_000)
+    assert (
+        f"({ear[140_000][1]:.0f} and {ear[160_000][1]:.0f} steps at {ear[140_000][2]:.2f} and "
+        f"{ear[160_000][2]:.2f} a step)" in prose
+    )
+    assert [ar[f][0] for f in (100_000, 140_000, 260_000, 280_000, 300_000)] == [
+        "stands", "stands", "hops", "falls", "hops"
+    ]  # fmt: skip
+    assert "its seed 2 stood at 100k and 140k, hopped at 260k, fell at 280k and hops at 300k" in prose
