@@ -20,6 +20,12 @@ The evaluation is the trainer's own: 10 deterministic episodes every 10k frames 
 seeds, with the first critic's calibration (Q/MC) on the same episodes; a run hops when its
 mean episode lasts over 500 steps at over 2 reward a step (the studies' rule).
 
+The issue's other rung, the exploration noise on the executed mix (the default) or on the protagonist's
+action before mixing, changes nothing at α = 0 (the mix is the protagonist's action), so it is not a rung
+of this DDPG ladder: it is the main job's EAR-DDPG at α = 0.1 with that one change
+(``JOB=noise bash docs/results/learning/main_job.sh train ear_ddpg_protagonist <seed>``), read against
+the main job's own EAR-DDPG runs at the same budget and evaluation.
+
 This is a benchmark, not a test: it trains for hours, prints numbers and writes JSON / Markdown.
 """
 

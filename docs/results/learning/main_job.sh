@@ -15,6 +15,10 @@
 # The SAC family's pilot (issue 35) is the same job for sac, ar_sac_1 and ear_sac at 200k frames:
 #   JOB=sac_pilot bash docs/results/learning/main_job.sh train ear_sac 0      # ... report
 # (OUT /tmp/sac-pilot, small files in record_sac_pilot/, the table in sac_pilot.json).
+# The ladder's noise rung (issue 33, deliverable 2) is the main job's EAR-DDPG with one change, the exploration
+# noise on the protagonist's action before mixing (Tessler's) instead of on the executed mix (the default):
+#   JOB=noise bash docs/results/learning/main_job.sh train ear_ddpg_protagonist 0   # ... report
+# (OUT /tmp/noise-job, small files in record_noise/, the table in noise_job.json; its pair is record_main/ear_ddpg).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 JOB="${JOB:-main}"
@@ -23,9 +27,13 @@ case "$JOB" in
              OUT="${OUT:-/tmp/main-job}" ;;
   sac_pilot) FRAMES=200000; SETTINGS="sac ar_sac_1 ear_sac"; RECORD=record_sac_pilot; RESULT=sac_pilot.json
              OUT="${OUT:-/tmp/sac-pilot}" ;;
-  *) echo "unknown JOB '$JOB': main or sac_pilot" >&2; exit 2 ;;
+  noise)     FRAMES=300000; SETTINGS="ear_ddpg_protagonist"; RECORD=record_noise; RESULT=noise_job.json
+             OUT="${OUT:-/tmp/noise-job}" ;;
+  *) echo "unknown JOB '$JOB': main, sac_pilot or noise" >&2; exit 2 ;;
 esac
-# OUT lies outside the checkout; the report copies the small files into $RECORD/
+# OUT lies outside the checkout; the report copies the small files into $RECORD_ROOT/$RECORD/ (the tests
+# point RECORD_ROOT outside the checkout)
+RECORD_ROOT="${RECORD_ROOT:-docs/results/learning}"
 read -r -a TRAIN_ARGS <<< "${TRAIN_OVERRIDES:-}"   # extra Hydra overrides (the tests shrink the budget)
 export WANDB_MODE="${WANDB_MODE:-disabled}"
 stage="${1:?stage: train or report}"
@@ -38,6 +46,7 @@ if [[ $stage == train ]]; then
   [[ " $SETTINGS " == *" $setting "* ]] || { echo "unknown setting '$setting' for JOB=$JOB: one of $SETTINGS" >&2; exit 2; }
   case "$setting" in
     ear_ddpg)  args=(algo=ear_ddpg) ;;
+    ear_ddpg_protagonist) args=(algo=ear_ddpg exploration.target=protagonist) ;;
     ar_ddpg_1) args=(algo=ar_ddpg algo.update_ratio=1) ;;
     sac)       args=(algo=sac) ;;
     ar_sac_1)  args=(algo=ar_sac algo.update_ratio=1) ;;
@@ -45,8 +54,8 @@ if [[ $stage == train ]]; then
   esac
   python run.py "${COMMON[@]}" "${args[@]}" "seed=$seed" "${TRAIN_ARGS[@]}" "hydra.run.dir=$OUT/$setting/seed-$seed"
 elif [[ $stage == report ]]; then
-  python docs/results/learning/pilot_table.py "$OUT" --record "docs/results/learning/$RECORD" \
-    --out "docs/results/learning/$RESULT"
+  python docs/results/learning/pilot_table.py "$OUT" --record "$RECORD_ROOT/$RECORD" \
+    --out "$RECORD_ROOT/$RESULT"
 else
   echo "unknown stage '$stage': train or report" >&2; exit 2
 fi

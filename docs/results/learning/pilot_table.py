@@ -33,6 +33,12 @@ def _ci(values: list[float]) -> str:
     return f"{x.mean():.3g} [{x.mean() - half:.3g}, {x.mean() + half:.3g}]"
 
 
+def _bounds(ci: list[float | None] | None) -> tuple[float, float]:
+    """A run's paired interval, NaN where it has none (one episode gives no interval: bounds ``None``)."""
+    lo, hi = ci or (None, None)
+    return (float("nan") if lo is None else lo, float("nan") if hi is None else hi)
+
+
 def _final_lengths(metrics: Path, step: int) -> float | None:
     for line in metrics.read_text().splitlines()[1:]:
         s, key, value = line.split(",")
@@ -85,7 +91,7 @@ def main() -> None:
         rs = [r for r in runs if r["variant"] == v]
         ratios = [r["q_bias_ratio"] for r in rs]
         drops = [r["attack_drop"] for r in rs]
-        positive = sum(1 for r in rs if r["attack_drop_ci"] and r["attack_drop_ci"][0] > 0)
+        positive = sum(1 for r in rs if _bounds(r["attack_drop_ci"])[0] > 0)
         table[v] = {
             "runs": len(rs),
             "median_q_bias_ratio": statistics.median(ratios),
@@ -101,7 +107,7 @@ def main() -> None:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in runs:
-        ci = r["attack_drop_ci"] or [float("nan")] * 2
+        ci = _bounds(r["attack_drop_ci"])
         lines.append(
             f"| {r['variant']} | {r['seed']} | {r['return']:.0f} | {r['episode_length']:.0f} | "
             f"{r['return_per_step']:.2f} | {r['q_mean']:.3g} | {r['mc_return']:.3g} | "
