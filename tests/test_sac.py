@@ -16,6 +16,7 @@ import itertools
 import json
 import re
 from copy import deepcopy
+from functools import partial
 from pathlib import Path
 
 import pytest
@@ -32,7 +33,7 @@ from torchrl_robust.algorithms import ARSAC, EARSAC, SAC, label_of
 from torchrl_robust.config import NetworkConfig, compose_config, validate_config
 from torchrl_robust.modules.ensemble import stack_modules
 from torchrl_robust.modules.networks import make_actor, make_critic, make_stochastic_actor
-from torchrl_robust.trainers import SeedStackTrainer, load_run, train, train_seeds
+from torchrl_robust.trainers import CheckpointManager, SeedStackTrainer, load_run, train, train_seeds
 from torchrl_robust.trainers.factories import make_exploration_policy
 from torchrl_robust.trainers.seed_stack import seed_config, seed_run_dir
 from torchrl_robust.trainers.trainer import Trainer
@@ -137,22 +138,40 @@ def moved(params) -> bool:
 )
 def test_alpha_zero_is_sacloss_exactly(kind, kwargs):
     kwargs = {"loss_function": "l2", "alpha_init": 0.4, **kwargs}
+    ours, ref = sac_pair(kind, **kwargs)
+    b = assert_pair_equal(ours, ref, batch(3, adversary=False, executed=False))
+    # the pieces the trainer calls give the same numbers
+    torch.manual_seed(11)
+    loss_value, meta = ours.loss_value(batch(3, adversary=False, executed=False))
+    torch.testing.assert_close(loss_value, b["loss_qvalue"], rtol=0, atol=0)
+    assert meta["pred_value"].shape == (2, B)
+
+
+def sac_pair(kind: str, **kwargs) -> tuple[RobustSACLoss, SACLoss]:
+    """``RobustSACLoss`` at α = 0 and ``SACLoss`` on the same twins, targets (apart from the live ones,
+    so a swap would show) and temperature."""
     ours = robust(kind, *nets(), alpha=0.0, **kwargs)
     actor, critic, _ = nets()
     ref = SACLoss(actor, critic, action_spec=SPEC, **kwargs)
-    ours.load_state_dict(ref.state_dict(), strict=False)  # the same twins, targets and temperature
-    with torch.no_grad():  # targets apart from the live critics, so a swap would show
+    ours.load_state_dict(ref.state_dict(), strict=False)
+    with torch.no_grad():
         for loss in (ours, ref):
             loss.target_qvalue_network_params.mul_(0.9)
+    return ours, ref
+
+
+def assert_pair_equal(ours, ref, data, estimator=ValueEstimators.TD0) -> TensorDict:
+    """Both losses on copies of ``data`` with the same draws (TorchRL's sota backward: every loss term
+    summed): every output, the input's td_error and every gradient equal to the bit. Returns ref's output."""
     outputs, grads = [], []
     for loss in (ours, ref):
         SoftUpdate(loss, tau=0.1)
-        loss.make_value_estimator(gamma=0.97)
-        data = batch(3, adversary=False, executed=False)
+        loss.make_value_estimator(estimator, gamma=0.97)
+        d = data.clone()
         torch.manual_seed(11)  # the same draws of a' and a
-        out = loss(data)
+        out = loss(d)
         sum(v for k, v in out.items() if k.startswith("loss_")).backward()
-        outputs.append((out, data))
+        outputs.append((out, d))
         grads.append({n: p.grad for n, p in loss.named_parameters()})
     (a, data_a), (b, data_b) = outputs
     assert set(a.keys()) == set(b.keys())
@@ -167,11 +186,53 @@ def test_alpha_zero_is_sacloss_exactly(kind, kwargs):
         assert (g is None) == (ours_grads[name] is None), name
         if g is not None:
             torch.testing.assert_close(ours_grads[name], g, rtol=0, atol=0, msg=name)
-    # the pieces the trainer calls give the same numbers
+    return b
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("estimator", [ValueEstimators.TD1, ValueEstimators.TDLambda])
+def test_alpha_zero_is_sacloss_for_the_trajectory_estimators(kind, estimator):
+    """TD(1) and TD(λ) read [B, T] trajectories: the same outputs and gradients as SACLoss's."""
+    data = batch(5, adversary=False, executed=False).reshape(4, B // 4)
+    assert_pair_equal(*sac_pair(kind), data, estimator)
+
+
+@pytest.mark.parametrize("use_prioritized_weights", [False, True])
+def test_prioritized_weights_are_sacloss_s(use_prioritized_weights):
+    ours, ref = sac_pair("exhaustive", use_prioritized_weights=use_prioritized_weights)
+    assert ours.use_prioritized_weights == use_prioritized_weights
+    data = batch(6, adversary=False, executed=False)
+    data["priority_weight"] = torch.linspace(0.1, 2.0, B)
+    out = assert_pair_equal(ours, ref, data)
     torch.manual_seed(11)
-    loss_value, meta = ours.loss_value(batch(3, adversary=False, executed=False))
-    torch.testing.assert_close(loss_value, b["loss_qvalue"], rtol=0, atol=0)
-    assert meta["pred_value"].shape == (2, B)
+    unweighted = ours(data.exclude("priority_weight"))["loss_qvalue"]
+    assert torch.allclose(out["loss_qvalue"], unweighted) == (not use_prioritized_weights)
+
+
+@pytest.mark.parametrize("family", ["ddpg", "td3", "sac"])
+def test_adversary_losses_keyword_call_with_the_observation_only(family):
+    """The adversary losses read the observation only: a keyword call must not take [B, n_obs] for the
+    batch size (the networks' [B, n_act] outputs would not fit), and it gives the tensordict call's values."""
+    from torchrl_robust import ARDDPGAdversaryLoss, ARTD3AdversaryLoss, RobustTD3Loss
+
+    sac_actor, critic, adversary = nets()
+    actor = make_actor(SPEC, NET)
+    actor(TensorDict({"observation": torch.zeros(1, N_OBS)}, [1]))  # materialise the lazy layers
+    if family == "ddpg":
+        loss = ARDDPGAdversaryLoss(actor, critic, adversary, alpha=0.3)
+    elif family == "td3":
+        td3 = RobustTD3Loss(actor, critic, adversary=adversary, alpha=0.3, action_spec=SPEC)
+        loss = ARTD3AdversaryLoss(td3, adversary)
+    else:
+        loss = ARSACAdversaryLoss(robust("network", sac_actor, critic, adversary, 0.3), adversary)
+    assert loss.in_keys == ["observation"]
+    data = batch(7)
+    torch.manual_seed(5)
+    by_td = loss(data.clone())
+    torch.manual_seed(5)
+    loss_adversary, adversary_value = loss(observation=data["observation"])
+    torch.testing.assert_close(loss_adversary, by_td["loss_adversary"], rtol=0, atol=0)
+    torch.testing.assert_close(adversary_value, by_td["adversary_value"], rtol=0, atol=0)
 
 
 def test_accepts_every_sacloss_argument():
@@ -370,7 +431,38 @@ def test_adversary_loss_is_the_twins_minimum_at_a_protagonist_sample():
     with pytest.raises(ValueError, match="not the adversary network"):
         ARSACAdversaryLoss(loss, deepcopy(adversary))
     with pytest.raises(ValueError, match="not the adversary network"):
-        ARSACAdversaryLoss(robust("exhaustive", actor, critic, None, 0.3), adversary)
+        ARSACAdversaryLoss(robust("exhaustive", actor, deepcopy(critic), None, 0.3), adversary)
+
+
+@pytest.mark.parametrize("family", ["td3", "sac"])
+def test_a_critic_module_ties_to_one_live_loss(family):
+    """A second loss tying the same critic module would leave the first's module (its attack,
+    calibration and checkpoints) reading the second's Q1: refused by name, unless untied; a copy or a
+    freed loss is fine."""
+    from torchrl_robust import RobustTD3Loss
+
+    sac_actor, critic, deterministic_actor = nets()
+    if family == "sac":
+        build = partial(RobustSACLoss, sac_actor, action_spec=SPEC)
+    else:
+        build = partial(RobustTD3Loss, deterministic_actor, action_spec=SPEC)
+
+    def tied_to(loss) -> bool:
+        q1 = loss.qvalue_network_params.data[0]
+        return next(critic.parameters()).data_ptr() == next(iter(q1.values(True, True))).data_ptr()
+
+    first = build(critic)
+    assert tied_to(first)
+    with pytest.raises(ValueError, match=rf"already tied to another {type(first).__name__}'s Q1.*deepcopy"):
+        build(critic)
+    assert tied_to(first)  # the refusal left the tie alone
+    untied = build(critic, tie_qvalue_network=False)  # its own twins; the module stays the first's
+    assert tied_to(first) and not tied_to(untied)
+    copy = deepcopy(first)  # a copy of a loss holds a copy of the module, tied to the copy's Q1
+    q1_copy = next(iter(copy.qvalue_network_params.data[0].values(True, True)))
+    assert next(copy.qvalue_network.parameters()).data_ptr() == q1_copy.data_ptr() and tied_to(first)
+    del first, copy, untied
+    assert tied_to(build(critic))  # the first loss is gone: its module may tie again
 
 
 def test_network_adversary_reads_target_copies_in_the_td_target_and_live_ones_elsewhere():
@@ -619,7 +711,9 @@ def test_trainer_reads_the_trained_critics(tmp_path, algo):
     # exploration is the policy's own sampling: no noise module, no noise on the mixed action
     policy = make_exploration_policy(cfg, agent, trainer.algorithm)
     assert list(policy.module) == [m for m in (agent.actor, agent.adversary) if m is not None]
-    assert trainer.env.transform[-1].noise_std == 0.0
+    # ... and with the noise on the mix (the default target), the env adds none (DDPG's: exploration.sigma)
+    mixed = compose_config([*TINY, f"algo={algo}", "alpha=0.2", "exploration.target=mixed"])
+    assert mixed.exploration.sigma > 0 and Trainer(mixed, tmp_path / "m").env.transform[-1].noise_std == 0.0
     # the optimisers step the loss's twins and the temperature
     stepped = {id(p) for g in trainer.optimisers["critic"].param_groups for p in g["params"]}
     assert stepped == {id(p) for p in loss.qvalue_network_params.parameters()}
@@ -658,6 +752,8 @@ def test_trainer_reads_the_trained_critics(tmp_path, algo):
     assert torch.equal(again.loss.log_alpha, loss.log_alpha)
     critic, q1 = TensorDict.from_module(again.agent.critic), again.loss.qvalue_network_params.data[0]
     assert all(torch.equal(critic.get(k), q1.get(k)) for k in critic.keys(True, True))
+    # the same storage, not equal values only: the next optimiser step shows through to the module
+    assert all(critic.get(k).data_ptr() == q1.get(k).data_ptr() for k in critic.keys(True, True))
 
 
 def test_stacked_update_equals_single_updates(tmp_path, monkeypatch, generator):
@@ -724,6 +820,9 @@ def test_real_short_hopper_run(tmp_path, algo, adversary_updates):
     # the run folder rebuilds as any other: the stochastic actor, the trained Q1
     _, _, agent = load_run(tmp_path)
     assert type(agent.actor).__name__ == "ProbabilisticActor" and agent.complete
+    twins = CheckpointManager(tmp_path / "checkpoints").load()[0]["loss"]  # the loss's stacked twins
+    rebuilt = agent.critic.state_dict()
+    assert rebuilt and all(torch.equal(v, twins[f"qvalue_network_params.{k}"][0]) for k, v in rebuilt.items())
 
 
 def test_seed_stacked_short_hopper_run(tmp_path):

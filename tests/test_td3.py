@@ -350,8 +350,8 @@ def test_sign_search_runs_on_the_twin_minimum():
 
 
 def test_gradients_reach_only_the_right_networks():
-    actor, critic, adversary = nets()
     for kind in ("vertex", "network"):
+        actor, critic, adversary = nets()  # each loss its own critic: a critic module ties to one loss
         loss = (
             ear_loss(actor, critic, 0.2)
             if kind == "vertex"
@@ -476,7 +476,7 @@ def test_errors_and_box_defaults():
         RobustTD3Loss(no_spec, critic)
     loss = RobustTD3Loss(actor, critic)  # the box is the actor's spec
     assert torch.equal(loss.min_action, SPEC.space.low) and torch.equal(loss.max_action, SPEC.space.high)
-    ar = RobustTD3Loss(actor, critic, adversary=adversary, alpha=0.1)
+    ar = RobustTD3Loss(actor, deepcopy(critic), adversary=adversary, alpha=0.1)
     ar.make_value_estimator()
     with pytest.raises(KeyError, match=r"RobustTD3Loss\(alpha=0.1\) found neither"):
         ar.loss_value(batch(adversary=False, executed=False))

@@ -2,7 +2,7 @@
 # TD target: the vertex minimising min(Q1', Q2') at the protagonist's next sample (its value is the
 # target's next Q, minus the temperature times the sample's own log-probability); actor loss and
 # collection: the vertex minimising the live min(Q1, Q2) at the sampled action.
-# search / max_vertices as in ear_ddpg.yaml (algo.search=auto for Humanoid-v4). The SAC keys as in sac.yaml.
+# search as in ear_ddpg.yaml (algo.search=auto for Humanoid-v4). The SAC keys as in sac.yaml.
 # Schema: torchrl_robust.config.EARSACConfig (any other key is an error).
 defaults:
   - /algo_schema/ear_sac@_here_

@@ -165,7 +165,9 @@ class ARDDPGAdversaryLoss(AlphaReader, LossModule):
             return loss.sum()
         return loss
 
-    @dispatch
+    # no automatic batch size for a keyword call: with the observation as its only input, the largest
+    # shared leading shape would be [B, n_obs], and the first network's [B, n_act] output would not fit
+    @dispatch(auto_batch_size=False)
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Computes the adversary loss."""
         loss, metadata = self.adversary_loss(tensordict)

@@ -9,17 +9,21 @@ The robust actor objective is ``J(θ) = E_{s, ε}[τ·log π_θ(a|s) - f(s, a)]`
 ``f(s, a) = min_{v ∈ V} min_i Q_i(s, (1-α)·a + α·v)``,
 
 ``V`` the ``2^N`` vertices of the box and ``i`` the twin critics. Given the sample, ``f`` is a
-minimum over the **finite** set ``V × {1, 2}`` of functions smooth in ``a``, so (Danskin /
-the envelope theorem) ``f`` is differentiable at every ``a`` where the minimising pair
-``(v*, i*)`` is unique, with ``∇_a f = (1-α)·∇Q_{i*}(s, mix(a, v*))``: the gradient of the
-critic at the argmin vertex, the vertex held fixed. That is what :meth:`RobustSACLoss.actor_loss`
-back-propagates (search without gradients, then one differentiable critic call at ``v*``).
+minimum over the **finite** set ``V × {1, 2}`` of functions of ``a``, so (Danskin / the envelope
+theorem for a finite minimum) ``f`` is differentiable at every ``a`` where the minimising pair
+``(v*, i*)`` is unique and ``Q_{i*}`` is differentiable at ``mix(a, v*)``, with
+``∇_a f = (1-α)·∇Q_{i*}(s, mix(a, v*))``: the gradient of the critic at the argmin vertex, the
+vertex held fixed. That is what :meth:`RobustSACLoss.actor_loss` back-propagates (search without
+gradients, then one differentiable critic call at ``v*``). A SiLU or tanh critic is smooth; a ReLU
+critic (``run.py``'s default) is piecewise linear in its input, smooth off the finitely many kink
+surfaces of its units, which are of measure zero too, so the next point covers them as it covers ties.
 
 - *Almost everywhere in the sample.* Ties (two vertices, or the two critics, with equal value)
   happen on the surfaces ``{a : Q_i(s, mix(a, v)) = Q_j(s, mix(a, v'))}``, of measure zero in
-  the action box for critics in general position. The sample ``a`` has a density (a Gaussian
-  pushed through ``tanh`` and an affine map, scale ``>= scale_lb > 0``), so a tie has
-  probability zero and the per-sample envelope gradient exists for almost every ``ε``.
+  the action box for critics in general position, and so do a ReLU critic's kinks. The sample
+  ``a`` has a density (a Gaussian pushed through ``tanh`` and an affine map, scale
+  ``>= scale_lb > 0``), so a tie (or a kink) has probability zero and the per-sample envelope
+  gradient exists for almost every ``ε``.
 - *The expectation.* ``f`` is a minimum of finitely many Lipschitz functions, hence Lipschitz in
   ``a``, and ``a_θ(s, ε)`` is smooth in ``θ``; dominated convergence lets the gradient pass
   through ``E_ε``, so the mean of the per-sample gradients is an unbiased estimate of
@@ -27,7 +31,8 @@ back-propagates (search without gradients, then one differentiable critic call a
 - *The entropy term* ``τ·log π_θ(a|s)`` is the protagonist's own (the sample before mixing):
   the vertex is a deterministic function of ``(s, a)`` and adds no entropy.
 
-Where it does not apply: ``search="sign"`` (and the approximate ``screen``) pick a vertex that
+Where it does not apply: ``search="sign"``, ``"auto"`` above its exhaustive limit (256 vertices,
+where it searches by sign: Humanoid's 2^17) and the approximate ``screen`` pick a vertex that
 need not be the argmin, so the gradient is that of ``min_i Q_i`` at the chosen vertex, an upper
 bound of ``f``, not ``∇f``; a learned adversary (AR-SAC) is not a minimum over a set at all,
 its action is a fixed input of the actor loss. The TD target carries no gradient, so it needs
@@ -211,6 +216,7 @@ class RobustSACLoss(AlphaReader, SACLoss):
     adversary_action = RobustTD3Loss.adversary_action
     _cached_detached_adversary_params = RobustTD3Loss._cached_detached_adversary_params
     _tie_qvalue_network = RobustTD3Loss._tie_qvalue_network
+    __setstate__ = RobustTD3Loss.__setstate__
 
     def __init__(
         self,

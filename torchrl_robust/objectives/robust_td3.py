@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import gc
+import weakref
 from dataclasses import dataclass
 
 import torch
@@ -55,6 +57,11 @@ def action_spec_of(actor: TensorDictModuleBase, action_key: NestedKey = "action"
         "Bounded spec inside it): pass action_spec= (e.g. env.full_action_spec_unbatched['action']) "
         "or bounds=(low, high)."
     )
+
+
+# critic module -> the loss whose Q1 it is tied to. Outside the module (not an attribute) so that a deepcopy
+# of a loss, whose critic is a new module, ties its copy afresh.
+_TIED_TO: weakref.WeakKeyDictionary[nn.Module, weakref.ReferenceType] = weakref.WeakKeyDictionary()
 
 
 class _MinOfCritics(TensorDictModuleBase):
@@ -334,7 +341,26 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         return search_like(vertex, twin_min, num_critics=self.num_qvalue_nets, alpha=self.alpha_schedule)
 
     def _tie_qvalue_network(self) -> None:
-        """Makes ``qvalue_network``'s own parameters and buffers views of Q1's storage."""
+        """Makes ``qvalue_network``'s own parameters and buffers views of Q1's storage.
+
+        A module already tied to another live loss is refused: re-pointing it would leave the first
+        loss's module (its vertex module, attack, calibration and checkpoints) reading the second's Q1.
+        """
+        owner = _TIED_TO.get(self.qvalue_network)
+        other = owner() if owner is not None else None
+        if other is not None and other is not self:
+            # a loss no one holds any more may wait in a reference cycle: only a reachable one conflicts
+            del other
+            gc.collect()
+            other = owner()
+        if other is not None and other is not self:
+            raise ValueError(
+                f"this critic module is already tied to another {type(other).__name__}'s Q1 (its "
+                "qvalue_network), so tying it here would leave that loss's critic module reading this "
+                "loss's Q1. Give each loss its own critic (copy.deepcopy(critic), and a vertex module "
+                "built on that copy), or pass tie_qvalue_network=False to this one."
+            )
+        _TIED_TO[self.qvalue_network] = weakref.ref(self)
         q1 = self.qvalue_network_params.data[0]
         for key, tensor in TensorDict.from_module(self.qvalue_network).items(True, True):
             if key not in q1.keys(True, True):
@@ -347,6 +373,13 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
                 # ``.data =`` cannot change a tensor's type (``loss.to("meta")``, which leaves the module's
                 # own tensors behind): the module gets a new Parameter (or buffer) on Q1's storage instead
                 _replace_module_tensor(self.qvalue_network, key, tensor, q1.get(key))
+
+    def __setstate__(self, state: dict) -> None:
+        # a deepcopy or an unpickled loss holds a copy of the critic module whose tensors are copies, not
+        # views of the copied Q1 (TensorDictParams copy their storage apart): tie the copy to its own Q1
+        nn.Module.__setstate__(self, state)  # named, not super(): RobustSACLoss shares this method
+        if self.__dict__.get("tie_qvalue_network"):
+            self._tie_qvalue_network()
 
     def _apply(self, fn, *args, **kwargs):
         # ``loss.to(device)`` / ``loss.double()``: the vertex modules are not submodules (they
