@@ -171,8 +171,9 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
     parameters are re-pointed at Q1's storage: the module you passed (a collector's
     vertex search, an evaluation attack, a checkpoint of ``critic.state_dict()``) then
     always holds the trained Q1 (``loss.to(device)`` moves Q1 and re-ties the module, so
-    it moves too). Optimise ``qvalue_network_params`` (both critics), not the module's
-    parameters (they receive no gradient).
+    it moves too; a deepcopy re-ties its copy). Optimise ``qvalue_network_params`` (both
+    critics), not the module's parameters (they receive no gradient). A module ties to one live
+    loss: a second loss on it is refused (give it ``copy.deepcopy(critic)``).
 
     Args:
         actor_network: the protagonist policy, writing ``tensor_keys.action``.
