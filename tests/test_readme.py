@@ -443,3 +443,32 @@ def test_learning_readmes_seed_2_curves_are_the_metrics():
         "stands", "stands", "hops", "falls", "hops"
     ]  # fmt: skip
     assert "its seed 2 stood at 100k and 140k, hopped at 260k, fell at 280k and hops at 300k" in prose
+
+
+def test_readmes_algorithm_table_is_the_registry():
+    """The README's algorithm table lists every conf/algo file (but the sweep alias), and each row's learner,
+    adversary kind and loss classes are the registered algorithm object's (losses subclass the named base)."""
+    import torchrl.objectives
+
+    import torchrl_robust
+    from torchrl_robust.algorithms import ALGORITHMS
+
+    text = (ROOT / "README.md").read_text()
+    table = text.split("<!-- algorithm table -->\n", 1)[1].split("\n\n", 1)[0].splitlines()[2:]
+    rows = {}
+    for line in table:
+        key, learner, adversary, losses = (c.strip() for c in line.strip("|").split("|"))
+        rows[key.strip("`")] = (learner, adversary, re.findall(r"`(\w+)`", losses))
+    files = {p.stem for p in (ROOT / "conf" / "algo").glob("*.yaml")} - {"ar_ddpg_10"}
+    assert set(rows) == files == set(ALGORITHMS)
+    for key, (learner, adversary, losses) in rows.items():
+        algorithm = ALGORITHMS[key]
+        assert algorithm.display_name.endswith(learner), key
+        kind = "network" if algorithm.learned_adversary else ("vertex" if key.startswith("ear_") else "none")
+        assert {"network": "adversary network", "vertex": "vertex", "none": "none (α = 0)"}[kind] in adversary
+        protagonist, *rest = losses
+        base = rest.pop() if rest and hasattr(torchrl.objectives, rest[-1]) else None
+        assert issubclass(getattr(torchrl_robust, protagonist), getattr(torchrl.objectives, f"{learner}Loss"))
+        assert base in (None, f"{learner}Loss"), key
+        assert [name.startswith("AR") for name in rest] == ([True] if kind == "network" else []), key
+        assert all(name in torchrl_robust.__all__ for name in [protagonist, *rest]), key
