@@ -756,6 +756,28 @@ def test_trainer_reads_the_trained_critics(tmp_path, algo):
     assert all(critic.get(k).data_ptr() == q1.get(k).data_ptr() for k in critic.keys(True, True))
 
 
+@pytest.mark.parametrize(("ratio", "schedule"), [(3, "extra"), (3, "alternate"), (1, "alternate")])
+def test_ar_sac_trainer_steps_its_players_by_the_schedule(tmp_path, ratio, schedule):
+    """AR-SAC at K:1: the trainer's updates step the protagonist and the adversary network as
+    ``UpdateSchedule`` says (extra: an adversary step on top of every K-th; alternate: K, then 1), and an
+    adversary step moves the adversary network only when it is that player's turn."""
+    overrides = [*TINY, "algo=ar_sac", "alpha=0.2", f"algo.update_ratio={ratio}", f"algo.schedule={schedule}"]
+    trainer = Trainer(compose_config(overrides), tmp_path)
+    trainer.buffer.extend(trainer.env.rollout(48, break_when_any_done=False).reshape(-1))
+    schedule_of = trainer.algorithm.update_schedule()
+    adversary = trainer.agent.adversary
+    steps = 2 * (ratio + 1)
+    for t in range(steps):
+        before = [p.detach().clone() for p in adversary.parameters()]
+        trainer.update(trainer.buffer.sample())
+        moved_now = any(not torch.equal(b, p) for b, p in zip(before, adversary.parameters(), strict=True))
+        assert moved_now == schedule_of.players(t)[1], t
+    expected = [sum(schedule_of.players(t)[i] for t in range(steps)) for i in (0, 1)]
+    s = trainer.state
+    assert (s.critic_updates, s.actor_updates, s.adversary_updates) == (steps, *expected)
+    assert expected[1] == (-(-steps // ratio) if schedule == "extra" else steps // (ratio + 1))  # K:1
+
+
 def test_stacked_update_equals_single_updates(tmp_path, monkeypatch, generator):
     """S single draws of (B, N) are not one draw of (S, B, N): the same ε for every seed here."""
     import test_seed_stack as stack_tests
