@@ -587,7 +587,7 @@ def test_tensordict_keys_and_in_keys(kind):
     assert renamed.value_estimator.tensor_keys.reward == "r"
 
 
-@pytest.mark.parametrize("kind", ["exhaustive", "network"])
+@pytest.mark.parametrize("kind", ["exhaustive", "sign", "network"])
 def test_keyword_call_and_selected_in_keys_match_the_tensordict_call(kind):
     loss = robust(kind, *nets(), 0.3)
     loss.make_value_estimator(gamma=0.99)
