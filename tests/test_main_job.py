@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -29,6 +30,8 @@ def _script(*args: str, tmp_path: Path, job: str, check: bool = True) -> subproc
         "RECORD_ROOT": str(tmp_path / "record"),
         "TRAIN_OVERRIDES": " ".join(tiny_run(frames=400, random_frames=200)),
         "WANDB_MODE": "disabled",
+        # the script calls `python`: this interpreter's, also where the venv is not activated
+        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
     }
     return subprocess.run(
         ["bash", str(SCRIPT), *args], env=env, capture_output=True, text=True, check=check, timeout=600

@@ -437,31 +437,52 @@ def test_adversary_loss_is_the_twins_minimum_at_a_protagonist_sample():
 @pytest.mark.parametrize("family", ["td3", "sac"])
 def test_a_critic_module_ties_to_one_live_loss(family):
     """A second loss tying the same critic module would leave the first's module (its attack,
-    calibration and checkpoints) reading the second's Q1: refused by name, unless untied; a copy or a
-    freed loss is fine."""
+    calibration and checkpoints) reading the second's Q1: refused by name before it touches anything,
+    unless untied; a deepcopy (even of a loss that has run) reads its own Q1, a shallow copy shares the
+    first's, and a freed loss lets its module tie again."""
+    import copy as copying
+
     from torchrl_robust import RobustTD3Loss
 
-    sac_actor, critic, deterministic_actor = nets()
+    sac_actor, critic, _ = nets()
+    vertex = VertexAdversaryModule(critic, SPEC, 0.2)
     if family == "sac":
         build = partial(RobustSACLoss, sac_actor, action_spec=SPEC)
     else:
-        build = partial(RobustTD3Loss, deterministic_actor, action_spec=SPEC)
+        td3_actor = make_actor(SPEC, NET)
+        td3_actor(TensorDict({"observation": torch.zeros(1, N_OBS)}, [1]))  # materialise the lazy layers
+        build = partial(RobustTD3Loss, td3_actor, action_spec=SPEC)
 
-    def tied_to(loss) -> bool:
+    def tied_to(loss, module=critic) -> bool:
         q1 = loss.qvalue_network_params.data[0]
-        return next(critic.parameters()).data_ptr() == next(iter(q1.values(True, True))).data_ptr()
+        return next(module.parameters()).data_ptr() == next(iter(q1.values(True, True))).data_ptr()
 
-    first = build(critic)
+    first = build(critic, adversary=vertex, alpha=0.2)
+    first.make_value_estimator(gamma=0.99)
     assert tied_to(first)
     with pytest.raises(ValueError, match=rf"already tied to another {type(first).__name__}'s Q1.*deepcopy"):
-        build(critic)
-    assert tied_to(first)  # the refusal left the tie alone
+        build(critic, adversary=vertex, alpha=0.5)
+    # the refusal left the tie and the shared vertex module's α alone
+    assert tied_to(first) and first.alpha == vertex.alpha == 0.2
     untied = build(critic, tie_qvalue_network=False)  # its own twins; the module stays the first's
     assert tied_to(first) and not tied_to(untied)
-    copy = deepcopy(first)  # a copy of a loss holds a copy of the module, tied to the copy's Q1
-    q1_copy = next(iter(copy.qvalue_network_params.data[0].values(True, True)))
-    assert next(copy.qvalue_network.parameters()).data_ptr() == q1_copy.data_ptr() and tied_to(first)
-    del first, copy, untied
+    assert copying.copy(first).qvalue_network is critic and tied_to(first)  # a shallow copy shares it
+    # a deepcopy of a loss that has run: its module is its own Q1, and no cached detached copy of the
+    # original's critics survives (a change of the copy's Q1 shows in its actor loss)
+    first.loss_actor(batch())
+    twin = deepcopy(first)
+    assert tied_to(twin, twin.qvalue_network) and tied_to(first)
+    data = batch(4)
+    torch.manual_seed(0)
+    before = twin.loss_actor(data)[0]
+    with torch.no_grad():
+        twin.qvalue_network_params.data[0].apply_(lambda t: t.mul_(2.0))
+    fresh = deepcopy(twin)  # copied after the change: caches nothing of the old values
+    torch.manual_seed(0)
+    changed = twin.loss_actor(data)[0]
+    torch.manual_seed(0)
+    assert not torch.equal(changed, before) and torch.equal(changed, fresh.loss_actor(data)[0])
+    del first, twin, fresh, untied
     assert tied_to(build(critic))  # the first loss is gone: its module may tie again
 
 

@@ -60,7 +60,7 @@ from torchrl_robust.modules.mixing import mix_actions
 from torchrl_robust.objectives.adversary import ARDDPGAdversaryLoss, check_held_adversary
 from torchrl_robust.objectives.bound import bound_copies, stacked_values
 from torchrl_robust.objectives.robust_ddpg import bind_adversary, check_executed_action_key
-from torchrl_robust.objectives.robust_td3 import RobustTD3Loss, _MinOfCritics, search_like
+from torchrl_robust.objectives.robust_td3 import RobustTD3Loss, _MinOfCritics, check_untied, search_like
 
 __all__ = ["ARSACAdversaryLoss", "RobustSACLoss"]
 
@@ -258,6 +258,8 @@ class RobustSACLoss(AlphaReader, SACLoss):
                 "RobustSACLoss takes one qvalue_network (duplicated into num_qvalue_nets critics), not a "
                 "list: the adversary searches the critics the loss trains from that one module."
             )
+        if tie_qvalue_network:
+            check_untied(qvalue_network, type(self).__name__)
         if not callable(getattr(actor_network, "get_dist", None)) or not getattr(
             actor_network, "dist_sample_keys", None
         ):

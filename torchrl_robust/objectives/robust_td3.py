@@ -64,6 +64,36 @@ def action_spec_of(actor: TensorDictModuleBase, action_key: NestedKey = "action"
 _TIED_TO: weakref.WeakKeyDictionary[nn.Module, weakref.ReferenceType] = weakref.WeakKeyDictionary()
 
 
+def _tied_owner(critic: nn.Module, loss: nn.Module | None = None) -> nn.Module | None:
+    """The live loss other than ``loss`` whose Q1 ``critic`` is tied to, or ``None``."""
+    owner = _TIED_TO.get(critic)
+    other = owner() if owner is not None else None
+    if other is None or other is loss:
+        return None
+    del other
+    gc.collect()  # a loss no one holds any more may wait in a reference cycle: only a reachable one counts
+    other = owner()
+    return None if other is loss else other
+
+
+def check_untied(critic: nn.Module | list[nn.Module], loss_name: str, loss: nn.Module | None = None) -> None:
+    """Refuses a critic module whose tensors another live twin-critic loss has tied to its Q1.
+
+    Called before a loss is built (nothing shared is touched when it refuses): tying the module again would
+    leave the first loss's module (its vertex module, the attack, the calibration, its checkpoints)
+    reading the second loss's Q1.
+    """
+    critic = critic[0] if isinstance(critic, (list, tuple)) else critic
+    other = _tied_owner(critic, loss)  # ``loss``: the one re-tying its own module (a move) is no conflict
+    if other is not None:
+        raise ValueError(
+            f"this critic module is already tied to another {type(other).__name__}'s Q1 (its "
+            f"qvalue_network), so a {loss_name} tying it would leave that loss's critic module reading this "
+            "one's Q1. Give each loss its own critic (copy.deepcopy(critic), and a vertex module built on "
+            "that copy), or pass tie_qvalue_network=False to this one."
+        )
+
+
 class _MinOfCritics(TensorDictModuleBase):
     """``min_i Q_i(s, a)`` over the twin critics, with the stacked parameters the loss loads.
 
@@ -286,6 +316,8 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
         use_prioritized_weights: str | bool = "auto",
         actor_values_of_all_critics: bool = True,
     ) -> None:
+        if tie_qvalue_network:
+            check_untied(qvalue_network, type(self).__name__)
         for name, value in (("policy_noise", policy_noise), ("noise_clip", noise_clip)):
             if bool((torch.as_tensor(value) < 0).any()):
                 raise ValueError(f"{name}={value} must be >= 0 (a std / a clip range in action units).")
@@ -344,23 +376,10 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
     def _tie_qvalue_network(self) -> None:
         """Makes ``qvalue_network``'s own parameters and buffers views of Q1's storage.
 
-        A module already tied to another live loss is refused: re-pointing it would leave the first
-        loss's module (its vertex module, attack, calibration and checkpoints) reading the second's Q1.
+        A module tied to another live loss is refused (:func:`check_untied`, which ``__init__`` calls
+        first, so that a refused loss changes nothing).
         """
-        owner = _TIED_TO.get(self.qvalue_network)
-        other = owner() if owner is not None else None
-        if other is not None and other is not self:
-            # a loss no one holds any more may wait in a reference cycle: only a reachable one conflicts
-            del other
-            gc.collect()
-            other = owner()
-        if other is not None and other is not self:
-            raise ValueError(
-                f"this critic module is already tied to another {type(other).__name__}'s Q1 (its "
-                "qvalue_network), so tying it here would leave that loss's critic module reading this "
-                "loss's Q1. Give each loss its own critic (copy.deepcopy(critic), and a vertex module "
-                "built on that copy), or pass tie_qvalue_network=False to this one."
-            )
+        check_untied(self.qvalue_network, type(self).__name__, self)
         _TIED_TO[self.qvalue_network] = weakref.ref(self)
         q1 = self.qvalue_network_params.data[0]
         for key, tensor in TensorDict.from_module(self.qvalue_network).items(True, True):
@@ -376,10 +395,13 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
                 _replace_module_tensor(self.qvalue_network, key, tensor, q1.get(key))
 
     def __setstate__(self, state: dict) -> None:
-        # a deepcopy or an unpickled loss holds a copy of the critic module whose tensors are copies, not
-        # views of the copied Q1 (TensorDictParams copy their storage apart): tie the copy to its own Q1
+        # a deepcopy holds a copy of the critic module whose tensors are copies, not views of the copied Q1
+        # (TensorDictParams copy their storage apart), and TorchRL's cache of detached parameters (ours
+        # too: the detached Q1) copied from the original's: drop the cache, tie the copy to its own Q1.
+        # A shallow copy (copy.copy) shares the original's module and parameters: nothing to redo.
         nn.Module.__setstate__(self, state)  # named, not super(): RobustSACLoss shares this method
-        if self.__dict__.get("tie_qvalue_network"):
+        self._erase_cache()
+        if self.__dict__.get("tie_qvalue_network") and _TIED_TO.get(self.qvalue_network) is None:
             self._tie_qvalue_network()
 
     def _apply(self, fn, *args, **kwargs):
