@@ -472,3 +472,48 @@ def test_readmes_algorithm_table_is_the_registry():
         assert base in (None, f"{learner}Loss"), key
         assert [name.startswith("AR") for name in rest] == ([True] if kind == "network" else []), key
         assert all(name in torchrl_robust.__all__ for name in [protagonist, *rest]), key
+
+
+def _listed(values: list[str]) -> str:
+    return values[0] if len(values) == 1 else ", ".join(values[:-1]) + " and " + values[-1]
+
+
+def ddpg_parity_sentence() -> str:
+    """The README's DDPG side-by-side sentence, from benchmarks/reference_parity/results.json."""
+    data = json.loads((ROOT / "benchmarks" / "reference_parity" / "results.json").read_text())
+    runs = {impl: sorted((r for r in data["runs"] if (r["impl"], r["algo"]) == (impl, "ddpg")),
+                         key=lambda r: r["seed"]) for impl in ("project", "sb3")}  # fmt: skip
+    n = len(runs["project"])
+    assert (
+        n == len(runs["sb3"]) and n >= 1 and all(r["frames"] == 300_000 for rs in runs.values() for r in rs)
+    )
+
+    def hops(c):  # the studies' rule, on one evaluation's mean episode
+        return c["episode_length"] > 500 and c["return"] / c["episode_length"] > 2
+
+    row = next(r for r in data["summary"]["table"] if (r["algo"], r["frames"]) == ("ddpg", 300_000))
+    ends = {impl: _listed([f"{r['curve'][-1]['return']:,.0f}" for r in rs]) for impl, rs in runs.items()}
+    final = {impl: sum(hops(r["curve"][-1]) for r in rs) for impl, rs in runs.items()}
+    ever = {impl: sum(hops(c) for r in rs for c in r["curve"]) for impl, rs in runs.items()}
+    marks = {impl: sum(len(r["curve"]) for r in rs) for impl, rs in runs.items()}
+    seeds = f"{n} seed{'s' if n > 1 else ''} a side"
+    return (
+        f"The DDPG pair, {seeds} so far: at 300k the project's runs end at {ends['project']} and SB3's at "
+        f"{ends['sb3']} ({final['project']} and {final['sb3']} of them hop; median Q/MC "
+        f"{row['project']['q_bias_ratio_median']:.2f} and {row['sb3']['q_bias_ratio_median']:.2f}), and "
+        f"{ever['project']} of the project's {marks['project']} evaluations hop against {ever['sb3']} of "
+        f"SB3's {marks['sb3']}."
+    )
+
+
+def test_readmes_ddpg_parity_sentence_is_the_record():
+    text = " ".join((ROOT / "README.md").read_text().split())
+    assert ddpg_parity_sentence() in text
+    # the same settings and seed in two benchmarks give the same return: the ladder's last rung
+    runs = json.loads((ROOT / "benchmarks" / "reference_parity" / "results.json").read_text())["runs"]
+    ours = next(r for r in runs if (r["impl"], r["algo"], r["seed"]) == ("project", "ddpg", 0))
+    at_200k = next(c["return"] for c in ours["curve"] if c["frames"] == 200_000)
+    ladder = json.loads((ROOT / "benchmarks" / "learning_ladder" / "results.json").read_text())["rungs"]
+    rung = next(r for r in ladder if r["rung"] == "size_256")
+    assert rung["seeds"][0] == 0 and round(rung["returns"][0]) == round(at_200k)
+    assert f"seed-0 DDPG return at 200k, {at_200k:,.0f}, is the learning ladder's `size_256` rung's" in text
