@@ -64,19 +64,16 @@ def action_spec_of(actor: TensorDictModuleBase, action_key: NestedKey = "action"
 _TIED_TO: weakref.WeakKeyDictionary[nn.Module, weakref.ReferenceType] = weakref.WeakKeyDictionary()
 
 
-def _tied_owner(critic: nn.Module, loss: nn.Module | None = None) -> nn.Module | None:
-    """The live loss other than ``loss`` whose Q1 ``critic`` is tied to, or ``None``."""
+def _tied_owner(critic: nn.Module) -> nn.Module | None:
+    """The live loss whose Q1 ``critic`` is tied to, or ``None``."""
     owner = _TIED_TO.get(critic)
-    other = owner() if owner is not None else None
-    if other is None or other is loss:
+    if owner is None or owner() is None:
         return None
-    del other
     gc.collect()  # a loss no one holds any more may wait in a reference cycle: only a reachable one counts
-    other = owner()
-    return None if other is loss else other
+    return owner()
 
 
-def check_untied(critic: nn.Module | list[nn.Module], loss_name: str, loss: nn.Module | None = None) -> None:
+def check_untied(critic: nn.Module | list[nn.Module], loss_name: str) -> None:
     """Refuses a critic module whose tensors another live twin-critic loss has tied to its Q1.
 
     Called before a loss is built (nothing shared is touched when it refuses): tying the module again would
@@ -84,7 +81,7 @@ def check_untied(critic: nn.Module | list[nn.Module], loss_name: str, loss: nn.M
     reading the second loss's Q1.
     """
     critic = critic[0] if isinstance(critic, (list, tuple)) else critic
-    other = _tied_owner(critic, loss)  # ``loss``: the one re-tying its own module (a move) is no conflict
+    other = _tied_owner(critic)
     if other is not None:
         raise ValueError(
             f"this critic module is already tied to another {type(other).__name__}'s Q1 (its "
@@ -376,10 +373,9 @@ class RobustTD3Loss(AlphaReader, TD3Loss):
     def _tie_qvalue_network(self) -> None:
         """Makes ``qvalue_network``'s own parameters and buffers views of Q1's storage.
 
-        A module tied to another live loss is refused (:func:`check_untied`, which ``__init__`` calls
-        first, so that a refused loss changes nothing).
+        Registers the module as this loss's: ``__init__`` has refused one another live loss holds
+        (:func:`check_untied`, before anything shared changes); a move or a deepcopy re-ties its own.
         """
-        check_untied(self.qvalue_network, type(self).__name__, self)
         _TIED_TO[self.qvalue_network] = weakref.ref(self)
         q1 = self.qvalue_network_params.data[0]
         for key, tensor in TensorDict.from_module(self.qvalue_network).items(True, True):
