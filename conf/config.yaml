@@ -39,7 +39,7 @@ hydra:
     app_name: torchrl_robust
     header: |
       torchrl_robust: Action-robust reinforcement learning (the NR-MDP: the env runs (1-alpha)*a + alpha*adv)
-      as TorchRL components. Trains DDPG, AR-DDPG, EAR-DDPG and their TD3 versions; with checkpoint=<run
+      as TorchRL components. Trains DDPG, AR-DDPG, EAR-DDPG and their TD3 and SAC versions; with checkpoint=<run
       dir> it evaluates finished runs on a robustness grid instead.
 
         python run.py algo=ear_ddpg env=Hopper-v4 alpha=0.1                   # train (resumes if rerun)

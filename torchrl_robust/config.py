@@ -173,7 +173,12 @@ class AlgoConfig:
 
 @dataclass
 class DDPGConfig(AlgoConfig):
-    """Nominal DDPG: trains with α = 0, no adversary; evaluated against the attack at ``alpha``."""
+    """Nominal DDPG: trains with α = 0, no adversary; evaluated against the attack at ``alpha``.
+
+    Examples:
+        >>> compose_config(["algo=ddpg"]).algo
+        DDPGConfig(name='ddpg')
+    """
 
     name: str = "ddpg"
     display_name: ClassVar[str] = "DDPG"
@@ -206,6 +211,11 @@ class ARDDPGConfig(RobustAlgoConfig):
             10:1 and 1:1 then cost the same. ``extra``: the protagonist updates every
             step and the adversary once every K steps on top; this is the cost the
             paper's Table 1 implies (1:1 ≈ 1.78× 10:1).
+
+    Examples:
+        >>> algo = compose_config(["algo=ar_ddpg", "algo.update_ratio=10"]).algo
+        >>> algo.update_ratio, algo.schedule.value, algo.alpha_curriculum
+        (10, 'extra', False)
     """
 
     name: str = "ar_ddpg"
@@ -235,6 +245,11 @@ class EARDDPGConfig(RobustAlgoConfig):
         search: ``exhaustive``, ``sign`` or ``auto`` (exhaustive up to 256 vertices,
             sign beyond; Humanoid needs it).
         max_vertices: exhaustive search limit (4096 = N ≤ 12).
+
+    Examples:
+        >>> algo = compose_config(["algo=ear_ddpg", "algo.search=sign"]).algo
+        >>> algo.search.value, algo.max_vertices
+        ('sign', 4096)
     """
 
     name: str = "ear_ddpg"
@@ -260,6 +275,11 @@ class TD3Config(AlgoConfig):
             default) or in a loop (``false``: TorchRL's ``deactivate_vmap``, the same numbers to
             rounding). ``null`` (default): vmap on CUDA, the loop elsewhere, where it is faster
             (about 11% of a TD3 update at 256-256 on one CPU thread, ``benchmarks/profile_update.py``).
+
+    Examples:
+        >>> algo = compose_config(["algo=td3"]).algo
+        >>> algo.policy_delay, algo.policy_noise, algo.noise_clip, algo.vmap_critics
+        (2, 0.2, 0.5, None)
     """
 
     name: str = "td3"
@@ -272,7 +292,13 @@ class TD3Config(AlgoConfig):
 
 @dataclass
 class ARTD3Config(ARDDPGConfig, TD3Config):
-    """AR-TD3: AR-DDPG's learned adversary (ratio, schedule, α curriculum) on TD3's twin critics."""
+    """AR-TD3: AR-DDPG's learned adversary (ratio, schedule, α curriculum) on TD3's twin critics.
+
+    Examples:
+        >>> algo = compose_config(["algo=ar_td3", "algo.update_ratio=10"]).algo
+        >>> algo.update_ratio, algo.policy_delay, algo_label_of({"algo": "ar_td3", "update_ratio": 10})
+        (10, 2, 'AR-TD3 (10:1)')
+    """
 
     name: str = "ar_td3"
     display_name: ClassVar[str] = "AR-TD3"
@@ -280,7 +306,13 @@ class ARTD3Config(ARDDPGConfig, TD3Config):
 
 @dataclass
 class EARTD3Config(EARDDPGConfig, TD3Config):
-    """EAR-TD3: EAR-DDPG's vertex adversary (search, max_vertices, α curriculum) on TD3's twin critics."""
+    """EAR-TD3: EAR-DDPG's vertex adversary (search, max_vertices, α curriculum) on TD3's twin critics.
+
+    Examples:
+        >>> algo = compose_config(["algo=ear_td3"]).algo
+        >>> algo.search.value, algo.policy_delay
+        ('exhaustive', 2)
+    """
 
     name: str = "ear_td3"
     display_name: ClassVar[str] = "EAR-TD3"
@@ -304,6 +336,12 @@ class SACConfig(AlgoConfig):
         scale_lb: the policy's smallest pre-tanh standard deviation (TorchRL's sota SAC: 0.1).
         vmap_critics: the twin critics in one ``torch.vmap`` call or a loop, as
             ``TD3Config.vmap_critics`` (``null``: vmap on CUDA, the loop elsewhere).
+
+    Examples:
+        >>> overrides = ["algo=sac", "algo.learn_temperature=false", "algo.temperature_init=0.2"]
+        >>> algo = compose_config(overrides).algo
+        >>> algo.learn_temperature, algo.temperature_init, algo.target_entropy
+        (False, 0.2, None)
     """
 
     name: str = "sac"
@@ -318,7 +356,13 @@ class SACConfig(AlgoConfig):
 
 @dataclass
 class ARSACConfig(ARDDPGConfig, SACConfig):
-    """AR-SAC: AR-DDPG's learned adversary (ratio, schedule, α curriculum) against SAC's protagonist."""
+    """AR-SAC: AR-DDPG's learned adversary (ratio, schedule, α curriculum) against SAC's protagonist.
+
+    Examples:
+        >>> algo = compose_config(["algo=ar_sac", "algo.schedule=alternate"]).algo
+        >>> algo.update_ratio, algo.schedule.value, algo.temperature_lr
+        (1, 'alternate', 0.0003)
+    """
 
     name: str = "ar_sac"
     display_name: ClassVar[str] = "AR-SAC"
@@ -326,7 +370,13 @@ class ARSACConfig(ARDDPGConfig, SACConfig):
 
 @dataclass
 class EARSACConfig(EARDDPGConfig, SACConfig):
-    """EAR-SAC: EAR-DDPG's vertex adversary (search, max_vertices, α curriculum) against SAC's protagonist."""
+    """EAR-SAC: EAR-DDPG's vertex adversary (search, max_vertices, α curriculum) against SAC's protagonist.
+
+    Examples:
+        >>> algo = compose_config(["algo=ear_sac"]).algo
+        >>> algo.search.value, algo.learn_temperature
+        ('exhaustive', True)
+    """
 
     name: str = "ear_sac"
     display_name: ClassVar[str] = "EAR-SAC"
@@ -422,10 +472,11 @@ class NetworkConfig:
         actor_activation: the actor's hidden activation (its output is a tanh into the box).
         critic_activation: the critic's hidden activation.
         critic_layer_norm: Linear → LayerNorm → activation in every hidden layer of the
-            critic (Tessler et al.'s code). ``run.py`` turns it on (``conf/config.yaml``): it
-            cut DDPG's overestimation of its values on Hopper-v4 from 24–183× to 8–9×
-            (``docs/results/learning/``); the schema keeps ``false`` so that runs saved
-            before that still load as they trained.
+            critic (Tessler et al.'s code). ``run.py`` turned it on from the first study's
+            fixes until 2026-12-21 (``+preset=defaults_v2``: it cut DDPG's overestimation on
+            Hopper-v4 at 64-64 from 24–183× to 8–9×, ``docs/results/learning/``); today's
+            ``conf/config.yaml`` sets the field's plain 256-256 ReLU critic, which stays
+            calibrated without it (``benchmarks/learning_ladder/``).
     """
 
     actor_cells: list[int] = field(default_factory=lambda: [400, 300])
