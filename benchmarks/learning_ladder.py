@@ -2,7 +2,7 @@
 
     # one job per rung x seed, one process and one torch thread each; a job writes
     # <out>/<rung>-seed<s>.json when it finishes (finished jobs are skipped, so a folder grows)
-    python benchmarks/learning_ladder.py train --rungs default reward_scale --seeds 0 1 --stack \
+    python benchmarks/learning_ladder.py train --rungs reward_scale plain_critic --seeds 0 1 \
         --frames 200000 --jobs 2 --out /tmp/learning-ladder
     # the table per rung (return at the last mark, runs that hop, median Q/MC) and the JSON
     python benchmarks/learning_ladder.py report benchmarks/learning_ladder/runs \
@@ -15,6 +15,11 @@ later rung changes one more group of settings towards the field's (``reference_p
 CleanRL's / the TD3 paper's), so the last rung is ``run.py``'s defaults since, and the project side of
 ``reference_parity.py``'s DDPG (but for the buffer, 5e5 here and 1e6 there: no run of 500k frames or
 fewer fills either). Rungs are cumulative: the difference between neighbours is one change.
+The network size is the first change (it was the last until the 23rd session): the issue asks for the
+defaults at the main job's own size, and at 256-256 the middle rungs cost about 0.7 of a 400-300 run
+(defaults_v2 took 120 min for 200k frames, the 256-256 last rung 87, side by side on the 2-core VM), so
+each fits a 2.5 h job. The last rung is the same run in either order: its JSON
+(``random_frames-seed0.json``) was recorded under the old order's name ``size_256``, and says so.
 
 The evaluation is the trainer's own: 10 deterministic episodes every 10k frames on fixed env
 seeds, with the first critic's calibration (Q/MC) on the same episodes; a run hops when its
@@ -51,16 +56,17 @@ RUNGS: list[tuple[str, str, list[str]]] = [
     ("defaults_v2", "run.py's defaults until 2026-12-21 (+preset=defaults_v2): 400-300, LayerNorm + SiLU "
                     "critic, reward ×0.01, lr 1e-4 / 5e-4, batch 128, 10k random frames",
      ["+preset=defaults_v2"]),
+    ("size_256", "256-256 actor and critic (the main job's size; the rest as above)",
+     ["network.actor_cells=[256,256]", "network.critic_cells=[256,256]"]),
     ("reward_scale", "unscaled rewards", ["env.reward_scale=1.0"]),
     ("plain_critic", "plain ReLU critic (no LayerNorm)",
      ["network.critic_activation=relu", "network.critic_layer_norm=false"]),
     ("lr_batch", f"Adam {SETTINGS['lr']:g} for both, batch {SETTINGS['batch_size']}",
      [f"optim.actor_lr={SETTINGS['lr']}", f"optim.critic_lr={SETTINGS['lr']}",
       f"optim.batch_size={SETTINGS['batch_size']}"]),
-    ("random_frames", f"{SETTINGS['random_frames'] // 1000}k uniform-random frames",
+    ("random_frames", f"{SETTINGS['random_frames'] // 1000}k uniform-random frames: the field's settings, "
+                      "run.py's defaults since 2026-12-21",
      [f"train.init_random_frames={SETTINGS['random_frames']}"]),
-    ("size_256", "256-256 actor and critic: the field's settings, run.py's defaults since 2026-12-21",
-     ["network.actor_cells=[256,256]", "network.critic_cells=[256,256]"]),
 ]  # fmt: skip
 RUNG_NAMES = [name for name, _, _ in RUNGS]
 
@@ -182,6 +188,10 @@ def markdown(rows: list[dict], command: str) -> str:
         ]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     walls = "; ".join(f"{r['rung']} {', '.join(f'{w:.0f}' for w in r['wall_min'])}" for r in rows)
+    missing = [name for name in RUNG_NAMES if name not in {r["rung"] for r in rows}]
+    if missing:  # a neighbour's difference is one change only when every rung between is there
+        lines += ["", f"Not trained yet: {', '.join(f'`{m}`' for m in missing)} (each row above keeps every "
+                  "change of the rungs before it, trained or not)."]  # fmt: skip
     lines += [
         "",
         "Wall time per job, minutes (one torch thread, two jobs side by side on 2 cores; a seed-stacked "

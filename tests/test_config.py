@@ -1,3 +1,4 @@
+import json
 import sys
 from pathlib import Path
 
@@ -279,3 +280,53 @@ def test_basename_resolver_names_an_evaluation_job_after_its_run():
         }
     )
     assert cfg.sub == "3_algo-ear_ddpg__seed-0"
+
+
+def _leaves(tree: dict, prefix: str = "") -> dict:
+    """``{"optim.batch_size": 256, ...}``: a composed config's leaves by dotted key."""
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_leaves(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def test_the_learning_ladder_goes_from_the_earlier_defaults_to_todays_one_change_a_rung():
+    """benchmarks/learning_ladder.py: rung 0 is +preset=defaults_v2, the last is run.py's defaults, each rung
+    changes exactly the keys it names, and every recorded job composes to its rung's settings today."""
+    sys.path.insert(0, str(Path(CONF).parent / "benchmarks"))
+    try:
+        from learning_ladder import RUNGS, rung_overrides
+    finally:
+        sys.path.pop(0)
+    run_keys = {"train.total_frames", "train.eval_every", "train.eval_episodes", "train.eval_adversary",
+                "logger.backend", "threads"}  # fmt: skip
+    composed = [
+        _leaves(OmegaConf.to_container(_compose(*rung_overrides(name, 0, 200_000)))) for name, *_ in RUNGS
+    ]
+    preset = _leaves(OmegaConf.to_container(_compose("algo=ddpg", "+preset=defaults_v2")))
+    today = _leaves(OmegaConf.to_container(_compose("algo=ddpg")))
+    assert {k: v for k, v in composed[0].items() if k not in run_keys} == {
+        k: v for k, v in preset.items() if k not in run_keys
+    }
+    # the last rung is today's defaults but for the buffer, which no run of 500k frames or fewer fills, and
+    # the adversary's learning rate, which DDPG (no adversary) never reads
+    last = {k for k in today if k not in run_keys and composed[-1][k] != today[k]}
+    assert last == {"optim.buffer_size", "optim.adversary_lr"}, last
+    for (name, _, changes), before, after in zip(RUNGS[1:], composed[:-1], composed[1:], strict=True):
+        named = {c.split("=")[0] for c in changes}
+        changed = {k for k in after if after[k] != before[k]}
+        assert changed == named, (name, changed, named)
+    # the recorded jobs: trained before the preset existed (then run.py's defaults) or with it
+    for path in sorted((Path(CONF).parent / "benchmarks" / "learning_ladder" / "runs").glob("*-seed*.json")):
+        job = json.loads(path.read_text())
+        assert path.name == f"{job['rung']}-seed{job['seed']}.json"
+        recorded = list(job["overrides"])
+        if "+preset=defaults_v2" not in recorded:
+            recorded.append("+preset=defaults_v2")
+        expected = rung_overrides(job["rung"], job["seed"], job["frames"])
+        assert OmegaConf.to_container(_compose(*recorded)) == OmegaConf.to_container(_compose(*expected)), (
+            path
+        )

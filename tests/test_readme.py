@@ -514,9 +514,9 @@ def test_readmes_ddpg_parity_sentence_is_the_record():
     ours = next(r for r in runs if (r["impl"], r["algo"], r["seed"]) == ("project", "ddpg", 0))
     at_200k = next(c["return"] for c in ours["curve"] if c["frames"] == 200_000)
     ladder = json.loads((ROOT / "benchmarks" / "learning_ladder" / "results.json").read_text())["rungs"]
-    rung = next(r for r in ladder if r["rung"] == "size_256")
+    rung = next(r for r in ladder if r["rung"] == "random_frames")  # the last: the field's settings
     assert rung["seeds"][0] == 0 and round(rung["returns"][0]) == round(at_200k)
-    assert f"seed-0 DDPG return at 200k, {at_200k:,.0f}, is the learning ladder's `size_256` rung's" in text
+    assert f"seed-0 DDPG return at 200k, {at_200k:,.0f}, is the learning ladder's last rung's" in text
     # the 100k outlier the README explains: seed 1's evaluation there
     table = json.loads((ROOT / "benchmarks" / "reference_parity" / "results.json").read_text())["summary"]
     row = next(r for r in table["table"] if (r["algo"], r["frames"]) == ("ddpg", 100_000))
