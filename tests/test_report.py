@@ -604,3 +604,71 @@ def test_same_vm_cost_pairs_each_case_with_its_reference_round_by_round():
     short = {"rows": [*bench["rows"][:1], {**bench["rows"][1], "rounds": [12.0]}]}
     with pytest.raises(ValueError, match="ran 1 rounds and AR-DDPG \\(1:1\\) 2"):
         analyse_study([], [row], cost_benchmark=short)
+
+
+def test_the_third_editions_readings_equivalence_hoppers_only_and_the_runs_cost():
+    """analyse_study's TOST at a margin fixed in advance, the planned pairs over hopping runs only (the same
+    family), and the runs' own cost ratio: each only when asked, so earlier reports' JSON keeps its keys."""
+    import numpy as np
+
+    from torchrl_robust.evaluation.stats import equivalence_test, ratio_of_medians
+
+    episodes, actions = _study_rows(np.random.default_rng(3), {"A": 1500.0, "B": 1490.0, "C": 900.0})
+    pairs = [("A", "B"), ("A", "C")]
+    training = [{"label": lb, "seed": s, "sec_per_1k_steps": t * (1 + 0.01 * s)}
+                for lb, t in (("A", 30.0), ("B", 20.0)) for s in range(6)]  # fmt: skip
+    third = {
+        "equivalence_margin": 300.0,
+        "by_gait": True,
+        "runs_cost": True,
+        "subject": "A",
+        "reference": "B",
+    }
+    analysis = analyse_study(training, episodes, actions, comparisons=pairs, reps=50, **third)
+    every = {(r["first"], r["second"], r["metric"], r["runs"]): r for r in analysis.equivalence}
+    assert {m for *_, m, _ in every} == {"grid_mean", "worst_cell"}  # the scores the claim names
+    scores = analysis.scores
+    for (first, second, metric, runs), row in every.items():
+        keep = [k for k in scores if runs == "all" or analysis.gait[k]["gait"] == "hops"]
+        a = [scores[k][metric] for k in sorted(keep) if k[0] == first]
+        b = [scores[k][metric] for k in sorted(keep) if k[0] == second]
+        assert row == {"first": first, "second": second, "metric": metric, "runs": runs,
+                       **equivalence_test(a, b, 300.0)}  # fmt: skip
+    # 10 apart at SD 60 is equivalent within ±300; 600 apart is not
+    assert every[("A", "B", "grid_mean", "all")]["equivalent"] is True
+    assert every[("A", "C", "grid_mean", "all")]["equivalent"] is False
+    # hoppers only: A and B hop on even seeds (3 runs each), C never hops, so A - C has no hopper rows
+    hoppers = analysis.comparisons_hoppers
+    assert {(c["first"], c["second"]) for c in hoppers} == {("A", "B")}
+    assert {c["n_first"] for c in hoppers} == {3} and {c["family"] for c in hoppers} == {2}
+    assert ("A", "C", "grid_mean", "hoppers") not in every
+    assert analysis.runs_cost == {"first": "A", "second": "B", **ratio_of_medians(
+        [r["sec_per_1k_steps"] for r in training if r["label"] == "A"],
+        [r["sec_per_1k_steps"] for r in training if r["label"] == "B"])}  # fmt: skip
+    assert analysis.runs_cost["ratio"] == pytest.approx(1.5)
+    out = analysis.to_json()
+    assert {"equivalence", "comparisons_hoppers", "runs_cost"} <= set(out)
+    # the sections: the verdicts by their interval, the hoppers' family, the cost line
+    from torchrl_robust.evaluation import render
+
+    md = render._equivalence(analysis)
+    ab = every[("A", "B", "grid_mean", "all")]
+    assert f"| A − B | grid_mean | all | 6 vs 6 | {ab['difference']:+.0f} [{ab['ci90_low']:+.0f}, " in md
+    assert md.count("**equivalent** within ±300") == sum(r["equivalent"] for r in analysis.equivalence)
+    assert md.count("| not shown |") == sum(not r["equivalent"] for r in analysis.equivalence)
+    hop = render._comparisons_hoppers(analysis)
+    assert (
+        "hopping runs only" in hop
+        and "without hoppers on both sides yet (in the family as p = 1): A − C" in hop
+    )
+    assert "What a bigger budget buys" not in hop
+    assert f"A / B, the ratio of the runs' median s / 1k steps: {analysis.runs_cost['ratio']:.2f} [" in (
+        render._training_cost(analysis)
+    )
+    plain = analyse_study(training, episodes, actions, comparisons=pairs, reps=50).to_json()
+    assert not {"equivalence", "comparisons_hoppers", "runs_cost"} & set(plain)
+    with pytest.raises(ValueError, match="positive return difference, got 0"):
+        analyse_study([], episodes, actions, comparisons=pairs, reps=50, equivalence_margin=0)
+    with pytest.raises(ValueError, match=r"\['grid'\] are not scores"):
+        analyse_study([], episodes, actions, comparisons=pairs, reps=50, equivalence_margin=1.0,
+                      equivalence_metrics=["grid"])  # fmt: skip

@@ -11,9 +11,11 @@ from torchrl_robust.evaluation.stats import (
     compare_across_seeds,
     detectable_difference,
     equivalence_margin,
+    equivalence_test,
     holm_adjust,
     performance_profiles,
     permutation_min_runs,
+    ratio_of_medians,
     runs_needed,
 )
 
@@ -72,6 +74,43 @@ def test_equivalence_margin_gives_statsmodels_tost_its_power():
         assert shown[1.0] >= 0.75 and shown[0.7] < 0.5, (n, margin, shown)  # about 0.80 and 0.33
     assert equivalence_margin(1.0, 24) < equivalence_margin(1.0, 8)
     assert math.isnan(equivalence_margin(1.0, 1))
+
+
+def test_equivalence_test_is_statsmodels_tost_and_its_interval_agrees_with_the_verdict():
+    """equivalence_test's p is ttost_ind's; its verdict is "the 90% pooled-t interval lies inside ±margin"
+    on every simulated study (the interval a report shows cannot disagree with the test); it refuses a bad
+    margin and gives no verdict on one run a side."""
+    from statsmodels.stats.weightstats import ttost_ind
+
+    rng = np.random.default_rng(1)
+    verdicts = set()
+    for _ in range(200):
+        n, m = rng.integers(2, 9, size=2)
+        x, y = rng.normal(0, 300, size=n), rng.normal(rng.uniform(-200, 200), 300, size=m)
+        out = equivalence_test(x, y, 300.0)
+        assert out["p_tost"] == pytest.approx(ttost_ind(x, y, -300.0, 300.0, usevar="pooled")[0])
+        assert out["p_tost"] == pytest.approx(max(out["p_lower"], out["p_upper"]))
+        inside = -300.0 < out["ci90_low"] and out["ci90_high"] < 300.0
+        assert out["equivalent"] == inside, out
+        verdicts.add(out["equivalent"])
+    assert verdicts == {True, False}  # both verdicts were reached: the check above could fail
+    with pytest.raises(ValueError, match="positive number, got -1"):
+        equivalence_test([1.0, 2.0], [1.0, 2.0], -1.0)
+    single = equivalence_test([1.0], [1.0, 2.0], 1.0)
+    assert single["equivalent"] is None and math.isnan(single["p_tost"])
+
+
+def test_ratio_of_medians_interval_covers_its_ratio_and_narrows_with_runs():
+    rng = np.random.default_rng(2)
+    few = ratio_of_medians(rng.normal(30, 2, 4), rng.normal(20, 2, 4))
+    many = ratio_of_medians(rng.normal(30, 2, 32), rng.normal(20, 2, 32))
+    for out in (few, many):
+        assert out["ci_low"] < out["ratio"] < out["ci_high"]
+    assert many["ci_high"] - many["ci_low"] < few["ci_high"] - few["ci_low"]
+    assert 1.4 < many["ci_low"] and many["ci_high"] < 1.6  # the true ratio is 1.5
+    assert math.isnan(ratio_of_medians([1.0], [2.0, 3.0])["ci_low"])
+    with pytest.raises(ValueError, match="values on both sides"):
+        ratio_of_medians([], [1.0])
 
 
 def test_runs_needed_is_the_fewest_runs_whose_detectable_difference_reaches_it():

@@ -48,10 +48,12 @@ from torchrl_robust.evaluation.stats import (
     compare_across_seeds,
     detectable_difference,
     effect_size,
+    equivalence_test,
     holm_adjust,
     mean_ci,
     performance_profiles,
     permutation_min_runs,
+    ratio_of_medians,
     runs_needed,
 )
 from torchrl_robust.evaluation.study import cell_mean, stack_size
@@ -69,8 +71,10 @@ __all__ = [
     "check_complete",
     "checked_targets",
     "compare_paired",
+    "equivalence_comparisons",
     "gait_of",
     "grid_aggregates",
+    "hoppers_only",
     "nominal_gait",
     "planned_comparisons",
     "run_checks",
@@ -386,6 +390,12 @@ class StudyAnalysis:
         profiles: the performance profiles over the same matrices (:func:`grid_aggregates`).
         same_vm_cost: each algorithm's cost relative to ``reference`` measured on one machine in
             interleaved rounds (:func:`~.cost.same_vm_cost`; empty without a benchmark).
+        equivalence: :func:`equivalence_comparisons` of ``pairs`` at the margin fixed in advance
+            (empty without one); with ``by_gait``, the hoppers' rows too (``runs="hoppers"``).
+        comparisons_hoppers: ``comparisons`` over the runs that hop at nominal dynamics only
+            (:func:`hoppers_only`; empty unless asked): a robustness difference that is not a gait one.
+        runs_cost: ``subject`` / ``reference`` median s / 1k steps of the runs' own timings
+            (:func:`~.stats.ratio_of_medians`; empty unless asked).
     """
 
     subject: str
@@ -408,6 +418,9 @@ class StudyAnalysis:
     aggregates: dict[str, dict[str, float]]
     profiles: dict[str, Any]
     same_vm_cost: list[dict] = field(default_factory=list)
+    equivalence: list[dict] = field(default_factory=list)
+    comparisons_hoppers: list[dict] = field(default_factory=list)
+    runs_cost: dict[str, Any] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
         """The numbers of ``results.json``, keyed ``"<label>|seed=<seed>"`` where per run."""
@@ -425,6 +438,10 @@ class StudyAnalysis:
             "profiles": self.profiles,
             # only with a benchmark: a report made without one keeps its results.json as it was
             **({"same_vm_cost": self.same_vm_cost} if self.same_vm_cost else {}),
+            # the third edition's readings, only where asked: the earlier reports' JSON stays as it was
+            **({"equivalence": self.equivalence} if self.equivalence else {}),
+            **({"comparisons_hoppers": self.comparisons_hoppers} if self.comparisons_hoppers else {}),
+            **({"runs_cost": self.runs_cost} if self.runs_cost else {}),
         }
 
 
@@ -587,6 +604,50 @@ def planned_comparisons(
     return out
 
 
+def equivalence_comparisons(
+    scores: dict[RunKey, dict[str, float]],
+    pairs: Sequence[tuple[str, str]],
+    metrics: Sequence[str],
+    margin: float,
+) -> list[dict[str, Any]]:
+    """TOST of each planned pair on each score: is ``first - second`` inside ``±margin``?
+
+    :func:`~.stats.equivalence_test` (statsmodels' ``ttost_ind``) per ``(pair, score)`` with
+    runs on both sides. Not corrected for multiplicity: a claim of equivalence needs both
+    one-sided tests of its own pair and score to reject, and a study claims equivalence on a
+    pair only where every score it names does, which keeps the error of that claim at
+    ``alpha`` (intersection-union). Fix ``margin`` before the runs.
+
+    Examples:
+        >>> scores = {("A", s): {"m": 2000.0 + 10 * s} for s in range(4)}
+        >>> scores |= {("B", s): {"m": 1990.0 + 12 * s} for s in range(4)}
+        >>> (row,) = equivalence_comparisons(scores, [("A", "B")], ["m"], 300.0)
+        >>> row["first"], row["second"], row["difference"], row["equivalent"]
+        ('A', 'B', 7.0, True)
+    """
+    out = []
+    for m in metrics:
+        for first, second in pairs:
+            a, b = _per_run(scores, first, m), _per_run(scores, second, m)
+            if a and b:
+                out.append({"first": first, "second": second, "metric": m, **equivalence_test(a, b, margin)})
+    return out
+
+
+def hoppers_only(
+    scores: dict[RunKey, dict[str, float]], gait: dict[RunKey, dict[str, float]]
+) -> dict[RunKey, dict[str, float]]:
+    """The scores of the runs whose nominal gait (:func:`nominal_gait`) is ``hops``; a run without one is out.
+
+    Examples:
+        >>> scores = {("A", 0): {"m": 1.0}, ("A", 1): {"m": 2.0}, ("A", 2): {"m": 3.0}}
+        >>> gait = {("A", 0): {"gait": "hops"}, ("A", 1): {"gait": "falls"}}
+        >>> list(hoppers_only(scores, gait))
+        [('A', 0)]
+    """
+    return {key: s for key, s in scores.items() if gait.get(key, {}).get("gait") == "hops"}
+
+
 def _cell_matrix(episodes: Sequence[dict], label: str, cells: list[tuple]) -> list[list[float]]:
     by_run: dict[int, dict[tuple, float]] = defaultdict(dict)
     for r in episodes:
@@ -674,6 +735,10 @@ def analyse_study(
     reps: int = 5_000,
     cost_benchmark: Mapping[str, Any] | None = None,
     budget_targets: Sequence[float] = (),
+    equivalence_margin: float | None = None,
+    equivalence_metrics: Sequence[str] = ("grid_mean", "worst_cell"),
+    by_gait: bool = False,
+    runs_cost: bool = False,
 ) -> StudyAnalysis:
     """Scores every run and compares ``subject`` with each other algorithm, both ways.
 
@@ -692,12 +757,26 @@ def analyse_study(
         budget_targets: differences (in the scores' units) a bigger study should detect:
             each planned comparison then says how many runs a side that takes
             (:func:`planned_comparisons`' ``runs_needed``).
+        equivalence_margin: the TOST margin fixed before the runs: each planned pair's
+            ``equivalence_metrics`` are tested for equivalence (:func:`equivalence_comparisons`).
+        equivalence_metrics: the scores the equivalence claim names.
+        by_gait: also compare the planned pairs over the hopping runs only (:func:`hoppers_only`,
+            the same family size), and with a margin test their equivalence there too.
+        runs_cost: the ``subject`` / ``reference`` ratio of the runs' own median s / 1k steps
+            (:func:`~.stats.ratio_of_medians`), for a cost claim from the study's own runs.
 
     A planned pair naming an algorithm without scored runs (not trained or evaluated yet, or
     a typo) gets no row and still counts in its family (:func:`planned_comparisons`); the
     report lists it as planned without runs.
     """
     budget_targets = checked_targets(budget_targets)  # before any scoring
+    if equivalence_margin is not None and not equivalence_margin > 0:
+        raise ValueError(
+            f"equivalence_margin must be a positive return difference, got {equivalence_margin!r}."
+        )
+    unknown = set(equivalence_metrics) - set(SCORES)
+    if unknown:
+        raise ValueError(f"equivalence_metrics {sorted(unknown)} are not scores: one of {sorted(SCORES)}.")
     scores = run_scores(episodes, actions)
     labels = ordered_labels({lb for lb, _ in scores})
     metrics = [m for m in SCORES if any(s[m] == s[m] for s in scores.values())]  # NaN != NaN
@@ -715,6 +794,25 @@ def analyse_study(
     for lb in labels:
         means = [_run_means(episodes, lb, kind="none", mass=m, friction=1.0) for m in masses]
         mass_means[lb] = [sum(v) / len(v) if v else None for v in means]
+    gait = nominal_gait(actions)
+    tested = [m for m in equivalence_metrics if m in metrics]
+    readings = [("all", scores)] + ([("hoppers", hoppers_only(scores, gait))] if by_gait else [])
+    equivalence = []
+    if equivalence_margin is not None:
+        for runs, chosen in readings:
+            rows = equivalence_comparisons(chosen, pairs, tested, equivalence_margin)
+            equivalence += [{**row, "runs": runs} for row in rows] if by_gait else rows
+    cost: dict[str, Any] = {}
+    if runs_cost:
+        per_run = {
+            lb: [r["sec_per_1k_steps"] for r in training if r["label"] == lb] for lb in (subject, reference)
+        }
+        if per_run[subject] and per_run[reference]:
+            cost = {
+                "first": subject,
+                "second": reference,
+                **ratio_of_medians(per_run[subject], per_run[reference]),
+            }
     return StudyAnalysis(
         subject=subject,
         reference=reference,
@@ -722,7 +820,7 @@ def analyse_study(
         labels=labels,
         metrics=metrics,
         scores=scores,
-        gait=nominal_gait(actions),
+        gait=gait,
         checks=run_checks(episodes, actions),
         per_algorithm=per_algorithm,
         masses=masses,
@@ -736,4 +834,7 @@ def analyse_study(
         aggregates=aggregates,
         profiles=profiles,
         same_vm_cost=[] if cost_benchmark is None else same_vm_cost(cost_benchmark, reference),
+        equivalence=equivalence,
+        comparisons_hoppers=planned_comparisons(readings[-1][1], pairs, metrics) if by_gait else [],
+        runs_cost=cost,
     )

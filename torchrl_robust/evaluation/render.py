@@ -46,6 +46,8 @@ SECTIONS = (
     "across_seeds",
     "paired",
     "comparisons",
+    "comparisons_hoppers",
+    "equivalence",
     "aggregates",
     "gait",
 )
@@ -165,6 +167,14 @@ def _training_cost(a: StudyAnalysis) -> str:
     header = ["", "runs", *(["seeds per job (S)"] if stacked else []), "s / 1k steps, median (range)"]
     header += [f"/ {a.reference}", "/ DDPG", "CPU-hours in all"]
     blocks = [_table(header, rows)]
+    if a.runs_cost:
+        c = a.runs_cost
+        band = "" if c["ci_low"] != c["ci_low"] else f" [{c['ci_low']:.2f}, {c['ci_high']:.2f}]"
+        blocks.append(
+            f"{c['first']} / {c['second']}, the ratio of the runs' median s / 1k steps: "
+            f"{c['ratio']:.2f}{band} (percentile bootstrap over {c['n_first']} and {c['n_second']} runs; "
+            "the paper's is 0.56)."
+        )
     if stacked:
         # a stacked job's cost is shared by its S seeds, and S amortises unevenly (benchmarks/README.md)
         blocks.append(
@@ -317,14 +327,59 @@ def _detectable(value: float) -> str:
 
 
 def _comparisons(a: StudyAnalysis) -> str:
-    heading = "Planned comparisons across training seeds, Holm-corrected"
-    done = {(c["first"], c["second"]) for c in a.comparisons}
-    missing = ", ".join(f"{x} − {y}" for x, y in a.pairs if (x, y) not in done)
-    if not a.comparisons:
-        # a study part way through (one side of every pair trained): say what it waits for
-        return _section(heading, f"Planned, without runs on both sides yet: {missing}.") if missing else ""
+    return _comparison_table(a, a.comparisons, "Planned comparisons across training seeds, Holm-corrected")
+
+
+def _comparisons_hoppers(a: StudyAnalysis) -> str:
+    if not a.comparisons_hoppers:
+        return ""
+    lead = (
+        "The same planned pairs and family over the runs that hop at nominal dynamics only (gait: "
+        "episodes of at least 500 steps at over 2 a step), so that a difference in robustness is not one "
+        "of gait. Fewer runs a side than the test can pass with (4 at p ≤ 0.05) make a row descriptive."
+    )
+    return _comparison_table(
+        a, a.comparisons_hoppers, "Planned comparisons, hopping runs only", lead, "hoppers"
+    )
+
+
+def _equivalence(a: StudyAnalysis) -> str:
+    if not a.equivalence:
+        return ""
+    margin = a.equivalence[0]["margin"]
     rows = []
-    for c in a.comparisons:
+    for c in a.equivalence:
+        ci = "–" if c["ci90_low"] != c["ci90_low"] else f"[{c['ci90_low']:+.0f}, {c['ci90_high']:+.0f}]"
+        verdict = {
+            True: f"**equivalent** within ±{margin:.0f}",
+            False: "not shown",
+            None: "no verdict (1 run)",
+        }
+        rows.append(
+            [f"{c['first']} − {c['second']}", c["metric"], c.get("runs", "all"),
+             f"{c['n_first']} vs {c['n_second']}", f"{c['difference']:+.0f} {ci}",
+             _number(c["p_tost"], ".3f"), verdict[c["equivalent"]]]
+        )  # fmt: skip
+    header = ["", "score", "runs", "runs a side", "difference [90% CI]", "TOST p", "verdict"]
+    return _section(
+        f"Equivalence at the margin fixed in advance (±{margin:.0f})",
+        "Two one-sided t tests (statsmodels' `ttost_ind`, pooled variance, each at 0.05): equivalence is "
+        f'shown where both reject, exactly where the 90% interval lies inside ±{margin:.0f}. "Not shown" '
+        "is no evidence of a difference: the difference tests above answer that.",
+        _table(header, rows),
+    )
+
+
+def _comparison_table(
+    a: StudyAnalysis, comparisons: list[dict], heading: str, lead: str = "", runs: str = "runs"
+) -> str:
+    done = {(c["first"], c["second"]) for c in comparisons}
+    missing = ", ".join(f"{x} − {y}" for x, y in a.pairs if (x, y) not in done)
+    if not comparisons:
+        # a study part way through (one side of every pair trained): say what it waits for
+        return _section(heading, f"Planned, without {runs} on both sides yet: {missing}.") if missing else ""
+    rows = []
+    for c in comparisons:
         g = "–" if c["g"] != c["g"] else f"{c['g']:+.2f}"
         if c["g_ci_low"] == c["g_ci_low"]:
             g += f" [{c['g_ci_low']:+.2f}, {c['g_ci_high']:+.2f}]"
@@ -341,18 +396,21 @@ def _comparisons(a: StudyAnalysis) -> str:
     header = ["", "score", "runs", "difference [bootstrap 95% CI]", "Hedges' g [95% CI]", "permutation p",
               "Holm p (per score)", "Holm p (all scores)", "verdict (Holm per score)",
               "detectable, 80% power (p ≤ 0.05 / Holm strictest)"]  # fmt: skip
-    note = f" Planned, without runs on both sides yet (in the family as p = 1): {missing}." if missing else ""
-    scores = len({c["metric"] for c in a.comparisons})
+    note = (
+        f" Planned, without {runs} on both sides yet (in the family as p = 1): {missing}." if missing else ""
+    )
+    scores = len({c["metric"] for c in comparisons})
     dagger = (
         " † marks a bootstrap interval that disagrees with the permutation test (it excludes 0 where p > "
         "0.05, or covers 0 where p ≤ 0.05): the percentile bootstrap under-covers at these run counts, so "
         "the verdict follows the test, not the interval."
-        if any(_disagrees(c) for c in a.comparisons)
+        if any(_disagrees(c) for c in comparisons)
         else ""
     )
     return _section(
         heading,
-        f"The family is the {len(a.pairs)} planned pairs, corrected per score (Holm's step-down): a Holm "
+        (f"{lead} " if lead else "")
+        + f"The family is the {len(a.pairs)} planned pairs, corrected per score (Holm's step-down): a Holm "
         "p ≤ 0.05 holds the chance of any false claim among one score's pairs at 5%, not among all "
         f"{scores} scores' claims together; the column after it corrects over every pair on every score "
         f"({len(a.pairs)} × {scores} tests), for a reader who counts a pair as different when any of its "
@@ -361,7 +419,7 @@ def _comparisons(a: StudyAnalysis) -> str:
         "(two-sided t test); unreachable where the permutation test's smallest possible p at these run "
         f"counts is above the level.{dagger}{note}",
         _table(header, rows),
-        *_budget(a),
+        *(_budget(a) if comparisons is a.comparisons else []),
     )
 
 
@@ -460,6 +518,8 @@ _RENDER = {
     "across_seeds": _across_seeds,
     "paired": _paired,
     "comparisons": _comparisons,
+    "comparisons_hoppers": _comparisons_hoppers,
+    "equivalence": _equivalence,
     "aggregates": _aggregates,
     "gait": _gait,
 }

@@ -11,6 +11,11 @@ file) adds the algorithms' cost ratios measured on one machine (:mod:`~torchrl_r
 to the training-cost section: runs trained on machines of different speed cannot give them.
 ``--budget-targets 100 200 300`` adds, per planned comparison, the runs a side a study needs
 to detect each of those differences, from this study's spread: what a bigger budget buys.
+The third edition's readings, each only when asked (so the earlier reports rebuild unchanged):
+``--equivalence-margin 300`` tests each planned pair's equivalence (TOST) within a margin fixed
+before the runs, ``--by-gait`` repeats the planned comparisons over the hopping runs only, and
+``--runs-cost`` gives the subject / reference cost ratio from the runs' own timings with a
+bootstrap interval (the template sections ``$equivalence`` and ``$comparisons_hoppers``).
 
 The steps, one module each: read (:mod:`~torchrl_robust.evaluation.study`), statistics
 (:mod:`~torchrl_robust.evaluation.analysis`, with the SciPy, statsmodels and rliable calls of
@@ -99,6 +104,9 @@ def write_report(
     comparisons: list[tuple[str, str]] | None = None,
     cost_benchmark: str | Path | None = None,
     budget_targets: Sequence[float] = (),
+    equivalence_margin: float | None = None,
+    by_gait: bool = False,
+    runs_cost: bool = False,
 ) -> dict[str, Any]:
     """Writes ``results.md``, ``results.json``, the summaries and plots to ``out_dir``; returns the JSON.
 
@@ -118,6 +126,9 @@ def write_report(
             machine (:func:`~.cost.same_vm_cost`), shown beside the runs' own training cost.
         budget_targets: differences a bigger study should detect; each planned comparison
             gets the runs a side that takes (:func:`~.analysis.planned_comparisons`).
+        equivalence_margin: the TOST margin fixed before the runs (the ``$equivalence`` section).
+        by_gait: the planned pairs over hopping runs only too (``$comparisons_hoppers``).
+        runs_cost: ``subject`` / ``reference`` from the runs' own timings, with an interval.
 
     Raises:
         ValueError: ``out_dir`` is an input; or, before anything is written, a run lacks a
@@ -150,6 +161,9 @@ def write_report(
         comparisons=comparisons,
         cost_benchmark=benchmark,
         budget_targets=budget_targets,
+        equivalence_margin=equivalence_margin,
+        by_gait=by_gait,
+        runs_cost=runs_cost,
     )
     markdown = render_markdown(analysis, template_text)
 
@@ -217,6 +231,23 @@ def main(argv: list[str] | None = None) -> int:
         "runs a side that takes (80%% power, p <= 0.05 and Holm's strictest step)",
     )
     parser.add_argument(
+        "--equivalence-margin",
+        type=float,
+        metavar="RETURN",
+        help="a TOST margin fixed before the runs, e.g. 300: each planned pair's grid mean and worst cell "
+        "are tested for equivalence within it (the $equivalence section)",
+    )
+    parser.add_argument(
+        "--by-gait",
+        action="store_true",
+        help="also compare the planned pairs over the runs that hop at nominal dynamics only",
+    )
+    parser.add_argument(
+        "--runs-cost",
+        action="store_true",
+        help="the --subject / --reference ratio of the runs' own median s / 1k steps, with a bootstrap CI",
+    )
+    parser.add_argument(
         "--no-plots",
         dest="plots",
         action="store_false",
@@ -236,6 +267,8 @@ def main(argv: list[str] | None = None) -> int:
         checked_targets(args.budget_targets)
     except ValueError as err:
         parser.error(f"--budget-targets: {err}")
+    if args.equivalence_margin is not None and not args.equivalence_margin > 0:
+        parser.error(f"--equivalence-margin {args.equivalence_margin:g}: give a positive return difference")
     payload = write_report(
         args.train,
         args.grid,
@@ -247,6 +280,9 @@ def main(argv: list[str] | None = None) -> int:
         comparisons=comparisons,
         cost_benchmark=args.cost_benchmark,
         budget_targets=args.budget_targets,
+        equivalence_margin=args.equivalence_margin,
+        by_gait=args.by_gait,
+        runs_cost=args.runs_cost,
         plots=args.plots,
     )
     print(f"[torchrl_robust] report -> {args.out / 'results.md'} ({len(payload['scores'])} runs scored)")

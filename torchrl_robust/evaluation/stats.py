@@ -26,10 +26,12 @@ __all__ = [
     "detectable_difference",
     "effect_size",
     "equivalence_margin",
+    "equivalence_test",
     "holm_adjust",
     "mean_ci",
     "performance_profiles",
     "permutation_min_runs",
+    "ratio_of_medians",
     "runs_needed",
     "t_quantile_975",
 ]
@@ -219,6 +221,84 @@ def equivalence_margin(sd: float, n: int, *, alpha: float = 0.05, power: float =
     ttest = _require("statsmodels.stats.power").TTestIndPower()
     d = ttest.solve_power(effect_size=None, nobs1=n, alpha=alpha, power=one_sided, alternative="larger")
     return abs(float(np.squeeze(d))) * float(sd)
+
+
+def equivalence_test(
+    first: Sequence[float], second: Sequence[float], margin: float, *, alpha: float = 0.05
+) -> dict[str, Any]:
+    """TOST: is the difference of mean scores inside ``±margin``? statsmodels' ``ttost_ind``, pooled variance.
+
+    Two one-sided t tests, ``H0: difference ≤ -margin`` and ``H0: difference ≥ +margin``, each
+    at level ``alpha``; equivalence is shown when both reject (``p_tost``, the larger of their
+    p-values, ≤ ``alpha``). The interval that agrees with the verdict is the ``1 - 2·alpha``
+    (90%) pooled-t interval of the difference: equivalence is shown exactly when it lies
+    inside ``±margin``. Not shown is not a difference either: a study too small for the margin
+    (:func:`equivalence_margin`) shows neither. State the margin before the runs. One run on a
+    side gives no test (NaN, ``equivalent`` ``None``).
+
+    Examples:
+        >>> out = equivalence_test([2000.0, 2100.0, 1900.0, 2050.0], [2020.0, 1980.0, 2060.0, 1990.0], 300.0)
+        >>> out["difference"], out["equivalent"], round(out["p_tost"], 4)
+        (0.0, True, 0.0003)
+        >>> equivalence_test([2000.0, 2100.0, 1900.0], [2020.0, 1980.0, 2060.0], 50.0)["equivalent"]
+        False
+    """
+    if not margin > 0:
+        raise ValueError(f"the equivalence margin must be a positive number, got {margin!r}.")
+    a, b = np.asarray(first, dtype=np.float64), np.asarray(second, dtype=np.float64)
+    n, m = len(a), len(b)
+    if n == 0 or m == 0:
+        raise ValueError(f"equivalence_test needs runs on both sides, got {n} and {m}.")
+    difference = float(a.mean() - b.mean())
+    out: dict[str, Any] = {"difference": difference, "margin": float(margin), "n_first": n, "n_second": m}
+    if min(n, m) < 2:
+        nan = math.nan
+        return {**out, "p_tost": nan, "p_lower": nan, "p_upper": nan, "ci90_low": nan, "ci90_high": nan,
+                "equivalent": None}  # fmt: skip
+    weightstats = _require("statsmodels.stats.weightstats")
+    p, lower, upper = weightstats.ttost_ind(a, b, -margin, margin, usevar="pooled")
+    df = n + m - 2
+    se = _pooled_sd(a, b) * math.sqrt(1 / n + 1 / m)
+    half = float(_sps().t.ppf(1 - alpha, df)) * float(se)
+    return {
+        **out,
+        "p_tost": float(p),
+        "p_lower": float(lower[1]),
+        "p_upper": float(upper[1]),
+        "ci90_low": difference - half,
+        "ci90_high": difference + half,
+        "equivalent": bool(p <= alpha),
+    }
+
+
+def ratio_of_medians(
+    first: Sequence[float], second: Sequence[float], *, num_resamples: int = 10_000, seed: int = 0
+) -> dict[str, Any]:
+    """``median(first) / median(second)`` with a percentile-bootstrap 95% interval (each side resampled).
+
+    For a cost claim from the runs' own timings (EAR's s / 1k steps over AR(1:1)'s): the
+    median keeps one slow session from moving the ratio, and the interval says how far the
+    runs' spread lets it move. Runs of different machines mix machine speed into it; pair each
+    EAR job with an AR job on the same machine where the plan allows. One run on a side gives
+    the ratio and no interval (NaN).
+
+    Examples:
+        >>> out = ratio_of_medians([30.0, 31.0, 29.0, 30.5], [20.0, 21.0, 19.0, 20.5])
+        >>> round(out["ratio"], 3), out["ci_low"] > 1.3, out["ci_high"] < 1.7
+        (1.494, True, True)
+    """
+    a, b = np.asarray(first, dtype=np.float64), np.asarray(second, dtype=np.float64)
+    if len(a) == 0 or len(b) == 0:
+        raise ValueError(f"ratio_of_medians needs values on both sides, got {len(a)} and {len(b)}.")
+    ratio = float(np.median(a) / np.median(b))
+    out = {"ratio": ratio, "n_first": len(a), "n_second": len(b)}
+    if min(len(a), len(b)) < 2:
+        return {**out, "ci_low": math.nan, "ci_high": math.nan}
+    interval = _sps().bootstrap(
+        (a, b), lambda x, y, axis=-1: np.median(x, axis=axis) / np.median(y, axis=axis),
+        n_resamples=num_resamples, method="percentile", rng=np.random.default_rng(seed),
+    ).confidence_interval  # fmt: skip
+    return {**out, "ci_low": float(interval.low), "ci_high": float(interval.high)}
 
 
 def permutation_min_runs(alpha: float = 0.05) -> int:
