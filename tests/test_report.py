@@ -608,7 +608,8 @@ def test_same_vm_cost_pairs_each_case_with_its_reference_round_by_round():
 
 def test_the_third_editions_readings_equivalence_hoppers_only_and_the_runs_cost():
     """analyse_study's TOST at a margin fixed in advance, the planned pairs over hopping runs only (the same
-    family), and the runs' own cost ratio: each only when asked, so earlier reports' JSON keeps its keys."""
+    family), the runs' own cost ratio and Holm over the primary scores named in advance: each only when
+    asked, so earlier reports' JSON keeps its keys."""
     import numpy as np
 
     from torchrl_robust.evaluation.stats import equivalence_test, ratio_of_medians
@@ -667,6 +668,30 @@ def test_the_third_editions_readings_equivalence_hoppers_only_and_the_runs_cost(
     )
     plain = analyse_study(training, episodes, actions, comparisons=pairs, reps=50).to_json()
     assert not {"equivalence", "comparisons_hoppers", "runs_cost"} & set(plain)
+    # the primary family named in advance: Holm over the pairs on those scores only, by hand
+    primary = ["grid_mean", "worst_cell", "judge_attacked"]
+    named = analyse_study([], episodes, actions, comparisons=pairs, reps=50, primary_scores=primary)
+    rows = named.comparisons
+    family = [c for c in rows if c["metric"] in primary]
+    assert len(family) == len(pairs) * len(primary) and all(c["primary"] for c in family)
+    raw = np.array([c["p_permutation"] for c in family])
+    order = np.argsort(raw, kind="stable")
+    expected = np.maximum.accumulate(np.minimum(1, raw[order] * np.arange(len(family), 0, -1)))
+    assert [family[i]["p_holm_primary"] for i in order] == pytest.approx(list(expected))
+    secondary = [c for c in rows if c["metric"] not in primary]
+    assert secondary and all(not c["primary"] and math.isnan(c["p_holm_primary"]) for c in secondary)
+    # the other columns are the ones an unnamed family gets
+    plain_rows = analyse_study([], episodes, actions, comparisons=pairs, reps=50).comparisons
+    for c, d in zip(rows, plain_rows, strict=True):
+        assert {k: v for k, v in c.items() if k not in ("primary", "p_holm_primary")} == d
+    md = render._comparisons(named)
+    assert "verdict (Holm over the primary scores)" in md
+    assert md.count("secondary: reported, not in the family") == len(secondary)
+    assert "Holm p (primary scores)" not in render._comparisons(
+        analyse_study([], episodes, actions, comparisons=pairs, reps=50)
+    )
+    with pytest.raises(ValueError, match=r"primary_scores \['grid'\] are not scores"):
+        analyse_study([], episodes, actions, comparisons=pairs, reps=50, primary_scores=["grid"])
     with pytest.raises(ValueError, match="positive return difference, got 0"):
         analyse_study([], episodes, actions, comparisons=pairs, reps=50, equivalence_margin=0)
     with pytest.raises(ValueError, match=r"\['grid'\] are not scores"):

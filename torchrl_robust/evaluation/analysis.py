@@ -506,6 +506,7 @@ def planned_comparisons(
     pairs: Sequence[tuple[str, str]],
     metrics: Sequence[str],
     targets: Sequence[float] = (),
+    primary: Sequence[str] = (),
 ) -> list[dict[str, Any]]:
     """The declared family of across-seed comparisons, per score, with Holm's correction over the family.
 
@@ -523,7 +524,10 @@ def planned_comparisons(
     plan, never laxer. ``p_holm_all_scores`` is Holm over every planned pair on every score
     (``len(pairs) × len(metrics)`` tests, the missing ones at p = 1): the family-wise error of
     any claim on any score held at 5%, for a reader who counts a pair as different when one
-    of its scores is.
+    of its scores is. With ``primary`` scores named in advance, ``p_holm_primary`` is Holm over
+    every planned pair on those scores only (``len(pairs) × len(primary)`` tests, the missing at
+    p = 1), and ``primary`` says whether a row is in that family (a secondary score's row has
+    NaN there: it is reported, not tested in the family).
 
     ``targets`` sizes a bigger study from this one's spread: for each target difference,
     ``runs_needed`` holds the runs a side it takes to detect it with 80% power
@@ -601,6 +605,19 @@ def planned_comparisons(
     )
     for row, p, p_raw in zip(out, adjusted, raw):
         row["p_holm_all_scores"] = p if p_raw == p_raw else float("nan")
+    if primary:  # only when named: the earlier reports' rows keep the keys they had
+        unknown = set(primary) - set(SCORES)
+        if unknown:
+            raise ValueError(f"primary scores {sorted(unknown)} are not scores: one of {sorted(SCORES)}.")
+        family = [r for r in out if r["metric"] in primary]
+        raw = [r["p_permutation"] for r in family]
+        adjusted = holm_adjust(
+            [p if p == p else 1.0 for p in raw] + [1.0] * (len(pairs) * len(primary) - len(family))
+        )
+        for row in out:
+            row.update(primary=row["metric"] in primary, p_holm_primary=float("nan"))
+        for row, p, p_raw in zip(family, adjusted, raw):
+            row["p_holm_primary"] = p if p_raw == p_raw else float("nan")
     return out
 
 
@@ -739,6 +756,7 @@ def analyse_study(
     equivalence_metrics: Sequence[str] = ("grid_mean", "worst_cell"),
     by_gait: bool = False,
     runs_cost: bool = False,
+    primary_scores: Sequence[str] = (),
 ) -> StudyAnalysis:
     """Scores every run and compares ``subject`` with each other algorithm, both ways.
 
@@ -764,6 +782,8 @@ def analyse_study(
             the same family size), and with a margin test their equivalence there too.
         runs_cost: the ``subject`` / ``reference`` ratio of the runs' own median s / 1k steps
             (:func:`~.stats.ratio_of_medians`), for a cost claim from the study's own runs.
+        primary_scores: the scores named primary in advance: Holm then also runs over the
+            planned pairs on these scores only (:func:`planned_comparisons`' ``p_holm_primary``).
 
     A planned pair naming an algorithm without scored runs (not trained or evaluated yet, or
     a typo) gets no row and still counts in its family (:func:`planned_comparisons`); the
@@ -774,9 +794,11 @@ def analyse_study(
         raise ValueError(
             f"equivalence_margin must be a positive return difference, got {equivalence_margin!r}."
         )
-    unknown = set(equivalence_metrics) - set(SCORES)
-    if unknown:
-        raise ValueError(f"equivalence_metrics {sorted(unknown)} are not scores: one of {sorted(SCORES)}.")
+    primary_scores = list(primary_scores)
+    for name, named in (("equivalence_metrics", equivalence_metrics), ("primary_scores", primary_scores)):
+        unknown = set(named) - set(SCORES)
+        if unknown:
+            raise ValueError(f"{name} {sorted(unknown)} are not scores: one of {sorted(SCORES)}.")
     scores = run_scores(episodes, actions)
     labels = ordered_labels({lb for lb, _ in scores})
     metrics = [m for m in SCORES if any(s[m] == s[m] for s in scores.values())]  # NaN != NaN
@@ -830,11 +852,13 @@ def analyse_study(
         across_seeds=_across_seeds(scores, labels, metrics, subject),
         paired=_paired(episodes, actions, labels, subject),
         pairs=pairs,
-        comparisons=planned_comparisons(scores, pairs, metrics, budget_targets),
+        comparisons=planned_comparisons(scores, pairs, metrics, budget_targets, primary_scores),
         aggregates=aggregates,
         profiles=profiles,
         same_vm_cost=[] if cost_benchmark is None else same_vm_cost(cost_benchmark, reference),
         equivalence=equivalence,
-        comparisons_hoppers=planned_comparisons(readings[-1][1], pairs, metrics) if by_gait else [],
+        comparisons_hoppers=planned_comparisons(readings[-1][1], pairs, metrics, primary=primary_scores)
+        if by_gait
+        else [],
         runs_cost=cost,
     )

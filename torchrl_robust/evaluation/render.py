@@ -378,23 +378,34 @@ def _comparison_table(
     if not comparisons:
         # a study part way through (one side of every pair trained): say what it waits for
         return _section(heading, f"Planned, without {runs} on both sides yet: {missing}.") if missing else ""
+    # primary scores named in advance: the verdict follows Holm over the pairs on those scores together
+    primary = any("p_holm_primary" in c for c in comparisons)
     rows = []
     for c in comparisons:
         g = "–" if c["g"] != c["g"] else f"{c['g']:+.2f}"
         if c["g_ci_low"] == c["g_ci_low"]:
             g += f" [{c['g_ci_low']:+.2f}, {c['g_ci_high']:+.2f}]"
-        verdict = _verdict({**c, "significant": c["significant_holm"]})
+        if not primary:
+            verdict = _verdict({**c, "significant": c["significant_holm"]})
+        elif not c["primary"]:
+            verdict = "secondary: reported, not in the family"
+        else:
+            tested = None if c["p_holm_primary"] != c["p_holm_primary"] else c["p_holm_primary"] <= 0.05
+            verdict = _verdict({**c, "significant": tested})
         interval = _interval(c)
         if _disagrees(c):
             interval += " †"
         rows.append(
             [f"{c['first']} − {c['second']}", c["metric"], f"{c['n_first']} vs {c['n_second']}",
              f"{c['difference']:+.0f} {interval}", g, _number(c["p_permutation"], ".3f"),
-             _number(c["p_holm"], ".3f"), _number(c["p_holm_all_scores"], ".3f"), verdict,
+             _number(c["p_holm"], ".3f"), _number(c["p_holm_all_scores"], ".3f"),
+             *([_number(c["p_holm_primary"], ".3f")] if primary else []), verdict,
              f"{_detectable(c['detectable'])} / {_detectable(c['detectable_holm'])}"]
         )  # fmt: skip
     header = ["", "score", "runs", "difference [bootstrap 95% CI]", "Hedges' g [95% CI]", "permutation p",
-              "Holm p (per score)", "Holm p (all scores)", "verdict (Holm per score)",
+              "Holm p (per score)", "Holm p (all scores)",
+              *(["Holm p (primary scores)", "verdict (Holm over the primary scores)"] if primary
+                else ["verdict (Holm per score)"]),
               "detectable, 80% power (p ≤ 0.05 / Holm strictest)"]  # fmt: skip
     note = (
         f" Planned, without {runs} on both sides yet (in the family as p = 1): {missing}." if missing else ""

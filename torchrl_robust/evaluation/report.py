@@ -15,7 +15,9 @@ The third edition's readings, each only when asked (so the earlier reports rebui
 ``--equivalence-margin 300`` tests each planned pair's equivalence (TOST) within a margin fixed
 before the runs, ``--by-gait`` repeats the planned comparisons over the hopping runs only, and
 ``--runs-cost`` gives the subject / reference cost ratio from the runs' own timings with a
-bootstrap interval (the template sections ``$equivalence`` and ``$comparisons_hoppers``).
+bootstrap interval (the template sections ``$equivalence`` and ``$comparisons_hoppers``), and
+``--primary-scores grid_mean worst_cell judge_attacked`` makes the verdicts follow Holm over the
+planned pairs on the scores named primary in advance.
 
 The steps, one module each: read (:mod:`~torchrl_robust.evaluation.study`), statistics
 (:mod:`~torchrl_robust.evaluation.analysis`, with the SciPy, statsmodels and rliable calls of
@@ -107,6 +109,7 @@ def write_report(
     equivalence_margin: float | None = None,
     by_gait: bool = False,
     runs_cost: bool = False,
+    primary_scores: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Writes ``results.md``, ``results.json``, the summaries and plots to ``out_dir``; returns the JSON.
 
@@ -129,6 +132,8 @@ def write_report(
         equivalence_margin: the TOST margin fixed before the runs (the ``$equivalence`` section).
         by_gait: the planned pairs over hopping runs only too (``$comparisons_hoppers``).
         runs_cost: ``subject`` / ``reference`` from the runs' own timings, with an interval.
+        primary_scores: the scores named primary in advance: the verdicts follow Holm over the
+            planned pairs on these scores together.
 
     Raises:
         ValueError: ``out_dir`` is an input; or, before anything is written, a run lacks a
@@ -164,6 +169,7 @@ def write_report(
         equivalence_margin=equivalence_margin,
         by_gait=by_gait,
         runs_cost=runs_cost,
+        primary_scores=primary_scores,
     )
     markdown = render_markdown(analysis, template_text)
 
@@ -248,6 +254,15 @@ def main(argv: list[str] | None = None) -> int:
         help="the --subject / --reference ratio of the runs' own median s / 1k steps, with a bootstrap CI",
     )
     parser.add_argument(
+        "--primary-scores",
+        nargs="+",
+        default=[],
+        choices=sorted(SCORES),
+        metavar="SCORE",
+        help="the scores named primary in advance, e.g. grid_mean worst_cell judge_attacked: the verdicts "
+        "follow Holm over the planned pairs on these scores together (the others are reported only)",
+    )
+    parser.add_argument(
         "--no-plots",
         dest="plots",
         action="store_false",
@@ -283,6 +298,7 @@ def main(argv: list[str] | None = None) -> int:
         equivalence_margin=args.equivalence_margin,
         by_gait=args.by_gait,
         runs_cost=args.runs_cost,
+        primary_scores=args.primary_scores,
         plots=args.plots,
     )
     print(f"[torchrl_robust] report -> {args.out / 'results.md'} ({len(payload['scores'])} runs scored)")
