@@ -643,10 +643,11 @@ def test_the_third_editions_readings_equivalence_hoppers_only_and_the_runs_cost(
     assert {(c["first"], c["second"]) for c in hoppers} == {("A", "B")}
     assert {c["n_first"] for c in hoppers} == {3} and {c["family"] for c in hoppers} == {2}
     assert ("A", "C", "grid_mean", "hoppers") not in every
-    assert analysis.runs_cost == {"first": "A", "second": "B", **ratio_of_medians(
+    # per planned pair with timed runs on both sides (C has no training rows here)
+    assert analysis.runs_cost == [{"first": "A", "second": "B", **ratio_of_medians(
         [r["sec_per_1k_steps"] for r in training if r["label"] == "A"],
-        [r["sec_per_1k_steps"] for r in training if r["label"] == "B"])}  # fmt: skip
-    assert analysis.runs_cost["ratio"] == pytest.approx(1.5)
+        [r["sec_per_1k_steps"] for r in training if r["label"] == "B"])}]  # fmt: skip
+    assert analysis.runs_cost[0]["ratio"] == pytest.approx(1.5)
     out = analysis.to_json()
     assert {"equivalence", "comparisons_hoppers", "runs_cost"} <= set(out)
     # the sections: the verdicts by their interval, the hoppers' family, the cost line
@@ -663,7 +664,7 @@ def test_the_third_editions_readings_equivalence_hoppers_only_and_the_runs_cost(
         and "without hoppers on both sides yet (in the family as p = 1): A − C" in hop
     )
     assert "What a bigger budget buys" not in hop
-    assert f"A / B, the ratio of the runs' median s / 1k steps: {analysis.runs_cost['ratio']:.2f} [" in (
+    assert f"A / B, the ratio of the runs' median s / 1k steps: {analysis.runs_cost[0]['ratio']:.2f} [" in (
         render._training_cost(analysis)
     )
     plain = analyse_study(training, episodes, actions, comparisons=pairs, reps=50).to_json()

@@ -394,8 +394,8 @@ class StudyAnalysis:
             (empty without one); with ``by_gait``, the hoppers' rows too (``runs="hoppers"``).
         comparisons_hoppers: ``comparisons`` over the runs that hop at nominal dynamics only
             (:func:`hoppers_only`; empty unless asked): a robustness difference that is not a gait one.
-        runs_cost: ``subject`` / ``reference`` median s / 1k steps of the runs' own timings
-            (:func:`~.stats.ratio_of_medians`; empty unless asked).
+        runs_cost: per planned pair, ``first`` / ``second`` median s / 1k steps of the runs' own
+            timings (:func:`~.stats.ratio_of_medians`; empty unless asked).
     """
 
     subject: str
@@ -420,7 +420,7 @@ class StudyAnalysis:
     same_vm_cost: list[dict] = field(default_factory=list)
     equivalence: list[dict] = field(default_factory=list)
     comparisons_hoppers: list[dict] = field(default_factory=list)
-    runs_cost: dict[str, Any] = field(default_factory=dict)
+    runs_cost: list[dict] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         """The numbers of ``results.json``, keyed ``"<label>|seed=<seed>"`` where per run."""
@@ -780,8 +780,8 @@ def analyse_study(
         equivalence_metrics: the scores the equivalence claim names.
         by_gait: also compare the planned pairs over the hopping runs only (:func:`hoppers_only`,
             the same family size), and with a margin test their equivalence there too.
-        runs_cost: the ``subject`` / ``reference`` ratio of the runs' own median s / 1k steps
-            (:func:`~.stats.ratio_of_medians`), for a cost claim from the study's own runs.
+        runs_cost: each planned pair's ``first`` / ``second`` ratio of the runs' own median s / 1k
+            steps (:func:`~.stats.ratio_of_medians`), for a cost claim from the study's own runs.
         primary_scores: the scores named primary in advance: Holm then also runs over the
             planned pairs on these scores only (:func:`planned_comparisons`' ``p_holm_primary``).
 
@@ -824,17 +824,16 @@ def analyse_study(
         for runs, chosen in readings:
             rows = equivalence_comparisons(chosen, pairs, tested, equivalence_margin)
             equivalence += [{**row, "runs": runs} for row in rows] if by_gait else rows
-    cost: dict[str, Any] = {}
+    cost = []
     if runs_cost:
-        per_run = {
-            lb: [r["sec_per_1k_steps"] for r in training if r["label"] == lb] for lb in (subject, reference)
-        }
-        if per_run[subject] and per_run[reference]:
-            cost = {
-                "first": subject,
-                "second": reference,
-                **ratio_of_medians(per_run[subject], per_run[reference]),
-            }
+        per_run = defaultdict(list)
+        for r in training:
+            per_run[r["label"]].append(r["sec_per_1k_steps"])
+        cost = [
+            {"first": a, "second": b, **ratio_of_medians(per_run[a], per_run[b])}
+            for a, b in pairs
+            if per_run[a] and per_run[b]
+        ]
     return StudyAnalysis(
         subject=subject,
         reference=reference,

@@ -167,8 +167,7 @@ def _training_cost(a: StudyAnalysis) -> str:
     header = ["", "runs", *(["seeds per job (S)"] if stacked else []), "s / 1k steps, median (range)"]
     header += [f"/ {a.reference}", "/ DDPG", "CPU-hours in all"]
     blocks = [_table(header, rows)]
-    if a.runs_cost:
-        c = a.runs_cost
+    for c in a.runs_cost:
         band = "" if c["ci_low"] != c["ci_low"] else f" [{c['ci_low']:.2f}, {c['ci_high']:.2f}]"
         blocks.append(
             f"{c['first']} / {c['second']}, the ratio of the runs' median s / 1k steps: "

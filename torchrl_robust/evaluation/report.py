@@ -14,7 +14,7 @@ to detect each of those differences, from this study's spread: what a bigger bud
 The third edition's readings, each only when asked (so the earlier reports rebuild unchanged):
 ``--equivalence-margin 300`` tests each planned pair's equivalence (TOST) within a margin fixed
 before the runs, ``--by-gait`` repeats the planned comparisons over the hopping runs only, and
-``--runs-cost`` gives the subject / reference cost ratio from the runs' own timings with a
+``--runs-cost`` gives each planned pair's cost ratio from the runs' own timings with a
 bootstrap interval (the template sections ``$equivalence`` and ``$comparisons_hoppers``), and
 ``--primary-scores grid_mean worst_cell judge_attacked`` makes the verdicts follow Holm over the
 planned pairs on the scores named primary in advance.
@@ -131,7 +131,7 @@ def write_report(
             gets the runs a side that takes (:func:`~.analysis.planned_comparisons`).
         equivalence_margin: the TOST margin fixed before the runs (the ``$equivalence`` section).
         by_gait: the planned pairs over hopping runs only too (``$comparisons_hoppers``).
-        runs_cost: ``subject`` / ``reference`` from the runs' own timings, with an interval.
+        runs_cost: each planned pair's cost ratio from the runs' own timings, with an interval.
         primary_scores: the scores named primary in advance: the verdicts follow Holm over the
             planned pairs on these scores together.
 
@@ -251,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--runs-cost",
         action="store_true",
-        help="the --subject / --reference ratio of the runs' own median s / 1k steps, with a bootstrap CI",
+        help="each planned pair's ratio of the runs' own median s / 1k steps, with a bootstrap CI",
     )
     parser.add_argument(
         "--primary-scores",
