@@ -1,8 +1,9 @@
 """Which judge critic attacks each family: the Hopper studies' rule, fixed before any evaluation.
 
+Usage (it prints ``<DDPG family's judge> <TD3 family's judge>``, ``- -`` until both judges have
+finished, and each judge's ratio and ``m`` on stderr)::
+
     python -m torchrl_robust.evaluation.judges <record>/judges/train
-    -> "<DDPG family's judge> <TD3 family's judge>" ("- -" until both judges have finished);
-       each judge's ratio and m on stderr
 
 A judge is a finished training run, trained apart from the runs it attacks (seed 100 of its
 family's base algorithm, ``judge_ddpg/seed-100`` and ``judge_td3/seed-100`` under the folder),
@@ -33,6 +34,7 @@ from pathlib import Path
 
 __all__ = ["JUDGES", "choose", "main", "miscalibration", "q_mc_ratio"]
 
+#: family -> its judge's run folder under the judges' training folder (seed 100 of its base algorithm)
 JUDGES = {"ddpg": "judge_ddpg/seed-100", "td3": "judge_td3/seed-100"}
 
 
