@@ -53,7 +53,13 @@ def test_a_job_trains_its_setting_and_records_it(tmp_path, job, setting, record,
     _script("train", setting, "3", tmp_path=tmp_path, job=job)
     _script("report", tmp_path=tmp_path, job=job)
     run = tmp_path / "record" / record / setting / "seed-3"
-    assert sorted(p.name for p in run.iterdir()) == ["config.yaml", "metrics.csv", "result.json"]
+    # the studies' record: small files, the run's overrides and a slim final checkpoint that loads as the run
+    assert sorted(p.name for p in run.iterdir()) == [".hydra", "checkpoints", "config.yaml", "metrics.csv",
+                                                     "result.json"]  # fmt: skip
+    from torchrl_robust.trainers.runs import load_run
+
+    _, _, agent = load_run(run)
+    assert agent.complete and agent.frames == 400
     cfg = OmegaConf.load(run / "config.yaml")
     for key, value in expected.items():
         assert OmegaConf.select(cfg, key) == value, key

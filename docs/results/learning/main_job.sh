@@ -54,8 +54,11 @@ if [[ $stage == train ]]; then
   esac
   python run.py "${COMMON[@]}" "${args[@]}" "seed=$seed" "${TRAIN_ARGS[@]}" "hydra.run.dir=$OUT/$setting/seed-$seed"
 elif [[ $stage == report ]]; then
+  # the later jobs' records keep slim final checkpoints (what a robustness grid evaluates); the main job's
+  # record, made before, has the small files only and its runs are gone
+  ckpt=(); [[ $JOB != main ]] && ckpt=(--checkpoints)
   python docs/results/learning/pilot_table.py "$OUT" --record "$RECORD_ROOT/$RECORD" \
-    --out "$RECORD_ROOT/$RESULT"
+    --out "$RECORD_ROOT/$RESULT" "${ckpt[@]}"
 else
   echo "unknown stage '$stage': train or report" >&2; exit 2
 fi

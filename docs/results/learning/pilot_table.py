@@ -6,7 +6,10 @@
 Reads ``<root>/<variant>/seed-<s>/result.json`` (written by the trainer's final evaluation: 10 nominal
 episodes and 10 under the worst-vertex attack at the run's α, same env seeds), copies each finished
 run's small files (config, result, metrics; no checkpoints) into ``--record``, and prints a Markdown
-table. Across-seed intervals are 95% t intervals over the runs (scipy).
+table. With ``--checkpoints`` the record is the studies' (:mod:`torchrl_robust.evaluation.record`): the
+small files, the run's overrides and a slim final checkpoint (actor, critics, adversary: what a robustness
+grid evaluates, ``checkpoint=<record>/<variant>``), so the runs can be evaluated again after their
+session. Across-seed intervals are 95% t intervals over the runs (scipy).
 """
 
 from __future__ import annotations
@@ -54,6 +57,9 @@ def main() -> None:
     )
     parser.add_argument("root")
     parser.add_argument("--record", default=None)
+    parser.add_argument(
+        "--checkpoints", action="store_true", help="record slim final checkpoints too (the studies' record)"
+    )
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
     root = Path(args.root)
@@ -74,12 +80,17 @@ def main() -> None:
             "attack_drop": result["final_attack_drop"], "attack_drop_ci": result["final_attack_drop_ci"],
             "attack_search": result["attack_search"], "sec_per_1k_steps": result["sec_per_1k_steps"],
         })  # fmt: skip
-        if args.record:
+        if args.record and not args.checkpoints:
             dest = Path(args.record) / run.parent.name / run.name
             dest.mkdir(parents=True, exist_ok=True)
             for name in SMALL_FILES:
                 if (run / name).exists():
                     shutil.copy2(run / name, dest / name)
+    if args.record and args.checkpoints:
+        from torchrl_robust.evaluation.record import record_sweep
+
+        for variant in sorted({root / r["variant"] for r in runs}):  # each seed-<s>/ is one run.py job
+            record_sweep(variant, Path(args.record) / variant.name, training=True)
     variants = sorted({r["variant"] for r in runs})
     lines = [
         "| variant | runs | nominal return | hopping seeds | q_bias ratio (median; mean [CI]) | "
