@@ -14,11 +14,12 @@
 # Every final checkpoint is reported; nothing is selected.
 # The SAC family's pilot (issue 35) is the same job for sac, ar_sac_1 and ear_sac at 200k frames:
 #   JOB=sac_pilot bash docs/results/learning/main_job.sh train ear_sac 0      # ... report
-# (OUT /tmp/sac-pilot, small files in record_sac_pilot/, the table in sac_pilot.json).
+# (OUT /tmp/sac-pilot, small files and slim final checkpoints in record_sac_pilot/, the table in sac_pilot.json).
 # The ladder's noise rung (issue 33, deliverable 2) is the main job's EAR-DDPG with one change, the exploration
 # noise on the protagonist's action before mixing (Tessler's) instead of on the executed mix (the default):
 #   JOB=noise bash docs/results/learning/main_job.sh train ear_ddpg_protagonist 0   # ... report
-# (OUT /tmp/noise-job, small files in record_noise/, the table in noise_job.json; its pair is record_main/ear_ddpg).
+# (OUT /tmp/noise-job, small files and slim checkpoints in record_noise/, the table in noise_job.json; its pair
+# is record_main/ear_ddpg).
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 JOB="${JOB:-main}"
