@@ -496,9 +496,9 @@ def ddpg_parity_sentence() -> str:
     final = {impl: sum(hops(r["curve"][-1]) for r in rs) for impl, rs in runs.items()}
     ever = {impl: sum(hops(c) for r in rs for c in r["curve"]) for impl, rs in runs.items()}
     marks = {impl: sum(len(r["curve"]) for r in rs) for impl, rs in runs.items()}
-    seeds = f"{n} seed{'s' if n > 1 else ''} a side"
+    seeds = f"{n} seed{'s' if n > 1 else ''} a side" + (" so far" if n < 3 else "")  # the issue asks for 3
     return (
-        f"The DDPG pair, {seeds} so far: at 300k the project's runs end at {ends['project']} and SB3's at "
+        f"The DDPG pair, {seeds}: at 300k the project's runs end at {ends['project']} and SB3's at "
         f"{ends['sb3']} ({final['project']} and {final['sb3']} of them hop; median Q/MC "
         f"{row['project']['q_bias_ratio_median']:.2f} and {row['sb3']['q_bias_ratio_median']:.2f}), and "
         f"{ever['project']} of the project's {marks['project']} evaluations hop against {ever['sb3']} of "
