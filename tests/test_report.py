@@ -681,10 +681,23 @@ def test_the_third_editions_readings_equivalence_hoppers_only_and_the_runs_cost(
     assert [family[i]["p_holm_primary"] for i in order] == pytest.approx(list(expected))
     secondary = [c for c in rows if c["metric"] not in primary]
     assert secondary and all(not c["primary"] and math.isnan(c["p_holm_primary"]) for c in secondary)
+    # the power of the verdict's family: its strictest step is 0.05 / 6, stricter than per score's 0.05 / 2
+    from torchrl_robust.evaluation.stats import detectable_difference
+
+    for c in family:
+        level = 0.05 / len(family)
+        expected = detectable_difference(c["pooled_sd"], c["n_first"], c["n_second"], alpha=level)
+        assert c["detectable_holm_primary"] == pytest.approx(expected) and expected > c["detectable_holm"]
+    sized = analyse_study([], episodes, actions, comparisons=pairs, reps=50, primary_scores=primary,
+                          budget_targets=[100.0])  # fmt: skip
+    budget = render._comparisons(sized).split("What a bigger budget buys")[1]
+    assert "p ≤ 0.05 / 6" in budget and "| A − B | nominal |" not in budget  # the verdicts' family only
     # the other columns are the ones an unnamed family gets
     plain_rows = analyse_study([], episodes, actions, comparisons=pairs, reps=50).comparisons
     for c, d in zip(rows, plain_rows, strict=True):
-        assert {k: v for k, v in c.items() if k not in ("primary", "p_holm_primary")} == d
+        assert {
+            k: v for k, v in c.items() if k not in ("primary", "p_holm_primary", "detectable_holm_primary")
+        } == d
     md = render._comparisons(named)
     assert "verdict (Holm over the primary scores)" in md
     assert md.count("secondary: reported, not in the family") == len(secondary)
@@ -695,6 +708,17 @@ def test_the_third_editions_readings_equivalence_hoppers_only_and_the_runs_cost(
         analyse_study([], episodes, actions, comparisons=pairs, reps=50, primary_scores=["grid"])
     with pytest.raises(ValueError, match="positive return difference, got 0"):
         analyse_study([], episodes, actions, comparisons=pairs, reps=50, equivalence_margin=0)
+    with pytest.raises(ValueError, match="positive return difference, got inf"):
+        analyse_study([], episodes, actions, comparisons=pairs, reps=50, equivalence_margin=math.inf)
+    # a score the equivalence claim names must have values: it cannot drop out of the claim unseen
+    with pytest.raises(ValueError, match=r"\['judge_attacked'\] have no values"):
+        analyse_study([], episodes, [a for a in actions if a["kind"] != "judge_vertex"], comparisons=pairs,
+                      reps=50, equivalence_margin=300.0, equivalence_metrics=["judge_attacked"])  # fmt: skip
+    # asked for and no pair with hoppers on both sides: the section says so, the JSON keeps an empty list
+    none_hop = [a | {"lengths": [100, 100]} if a["kind"] == "none" else a for a in actions]
+    falls = analyse_study([], episodes, none_hop, comparisons=pairs, reps=50, by_gait=True)
+    assert falls.comparisons_hoppers == [] and falls.to_json()["comparisons_hoppers"] == []
+    assert "Planned, without hoppers on both sides yet: A − B, A − C." in render._comparisons_hoppers(falls)
     with pytest.raises(ValueError, match=r"\['grid'\] are not scores"):
         analyse_study([], episodes, actions, comparisons=pairs, reps=50, equivalence_margin=1.0,
                       equivalence_metrics=["grid"])  # fmt: skip

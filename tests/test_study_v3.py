@@ -69,6 +69,11 @@ def test_third_edition_scripts_train_record_evaluate_and_report(tmp_path):
         bash(V3 / "reproduce.sh", stage)
     results = json.loads((tmp_path / "report" / "results.json").read_text())
     assert len(results["run_checks"]) == 3  # the judges are no runs of the study
+    # the DDPG family's runs were attacked by the judge the rule chose for that family
+    from torchrl_robust.evaluation.judges import choose
+
+    judge = choose(record / "judges" / "train")["ddpg"]
+    assert {c["judge"] for c in results["run_checks"].values()} == {str(judge)}
     comparisons = results["comparisons"]
     assert {(c["first"], c["second"]) for c in comparisons} == {("EAR-DDPG", "AR-DDPG (1:1)")}
     assert {c["family"] for c in comparisons} == {2}  # the TD3 pair is planned, not run: p = 1 in the family

@@ -393,7 +393,8 @@ class StudyAnalysis:
         equivalence: :func:`equivalence_comparisons` of ``pairs`` at the margin fixed in advance
             (empty without one); with ``by_gait``, the hoppers' rows too (``runs="hoppers"``).
         comparisons_hoppers: ``comparisons`` over the runs that hop at nominal dynamics only
-            (:func:`hoppers_only`; empty unless asked): a robustness difference that is not a gait one.
+            (:func:`hoppers_only`; ``None`` unless asked, empty where no pair has hoppers on both
+            sides): a robustness difference that is not a gait one.
         runs_cost: per planned pair, ``first`` / ``second`` median s / 1k steps of the runs' own
             timings (:func:`~.stats.ratio_of_medians`; empty unless asked).
     """
@@ -419,7 +420,7 @@ class StudyAnalysis:
     profiles: dict[str, Any]
     same_vm_cost: list[dict] = field(default_factory=list)
     equivalence: list[dict] = field(default_factory=list)
-    comparisons_hoppers: list[dict] = field(default_factory=list)
+    comparisons_hoppers: list[dict] | None = None
     runs_cost: list[dict] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
@@ -440,7 +441,11 @@ class StudyAnalysis:
             **({"same_vm_cost": self.same_vm_cost} if self.same_vm_cost else {}),
             # the third edition's readings, only where asked: the earlier reports' JSON stays as it was
             **({"equivalence": self.equivalence} if self.equivalence else {}),
-            **({"comparisons_hoppers": self.comparisons_hoppers} if self.comparisons_hoppers else {}),
+            **(
+                {"comparisons_hoppers": self.comparisons_hoppers}
+                if self.comparisons_hoppers is not None
+                else {}
+            ),
             **({"runs_cost": self.runs_cost} if self.runs_cost else {}),
         }
 
@@ -526,8 +531,10 @@ def planned_comparisons(
     any claim on any score held at 5%, for a reader who counts a pair as different when one
     of its scores is. With ``primary`` scores named in advance, ``p_holm_primary`` is Holm over
     every planned pair on those scores only (``len(pairs) × len(primary)`` tests, the missing at
-    p = 1), and ``primary`` says whether a row is in that family (a secondary score's row has
-    NaN there: it is reported, not tested in the family).
+    p = 1), ``primary`` says whether a row is in that family (a secondary score's row has NaN
+    there: it is reported, not tested in the family), and a primary row's
+    ``detectable_holm_primary`` (and each ``runs_needed`` entry's ``runs_holm_primary``) is the
+    power at that family's strictest step, 0.05 / (pairs × primary scores).
 
     ``targets`` sizes a bigger study from this one's spread: for each target difference,
     ``runs_needed`` holds the runs a side it takes to detect it with 80% power
@@ -606,18 +613,28 @@ def planned_comparisons(
     for row, p, p_raw in zip(out, adjusted, raw):
         row["p_holm_all_scores"] = p if p_raw == p_raw else float("nan")
     if primary:  # only when named: the earlier reports' rows keep the keys they had
+        primary = list(dict.fromkeys(primary))  # a score named twice is one family member
         unknown = set(primary) - set(SCORES)
         if unknown:
             raise ValueError(f"primary scores {sorted(unknown)} are not scores: one of {sorted(SCORES)}.")
+        size = len(pairs) * len(primary)
         family = [r for r in out if r["metric"] in primary]
         raw = [r["p_permutation"] for r in family]
-        adjusted = holm_adjust(
-            [p if p == p else 1.0 for p in raw] + [1.0] * (len(pairs) * len(primary) - len(family))
-        )
+        adjusted = holm_adjust([p if p == p else 1.0 for p in raw] + [1.0] * (size - len(family)))
         for row in out:
             row.update(primary=row["metric"] in primary, p_holm_primary=float("nan"))
+        # the power of the verdict's own family: its strictest step is 0.05 / (pairs x primary scores)
+        strictest, floor = 0.05 / size, permutation_min_runs(0.05 / size)
         for row, p, p_raw in zip(family, adjusted, raw):
+            sd, n, k = row["pooled_sd"], row["n_first"], row["n_second"]
             row["p_holm_primary"] = p if p_raw == p_raw else float("nan")
+            row["detectable_holm_primary"] = (
+                detectable_difference(sd, n, k, alpha=strictest)
+                if row["min_p"] <= strictest
+                else float("inf")
+            )
+            for t in row.get("runs_needed", []):
+                t["runs_holm_primary"] = max(runs_needed(sd, t["difference"], alpha=strictest), floor)
     return out
 
 
@@ -790,7 +807,7 @@ def analyse_study(
     report lists it as planned without runs.
     """
     budget_targets = checked_targets(budget_targets)  # before any scoring
-    if equivalence_margin is not None and not equivalence_margin > 0:
+    if equivalence_margin is not None and not 0 < equivalence_margin < math.inf:
         raise ValueError(
             f"equivalence_margin must be a positive return difference, got {equivalence_margin!r}."
         )
@@ -817,7 +834,13 @@ def analyse_study(
         means = [_run_means(episodes, lb, kind="none", mass=m, friction=1.0) for m in masses]
         mass_means[lb] = [sum(v) / len(v) if v else None for v in means]
     gait = nominal_gait(actions)
-    tested = [m for m in equivalence_metrics if m in metrics]
+    if equivalence_margin is not None and scores and set(equivalence_metrics) - set(metrics):
+        # the claim is on every score it names: one without values would drop out of it unseen
+        raise ValueError(
+            f"equivalence_metrics {sorted(set(equivalence_metrics) - set(metrics))} have no values in these "
+            "records (is the mass × friction sweep given?): the equivalence claim names them."
+        )
+    tested = list(equivalence_metrics)
     readings = [("all", scores)] + ([("hoppers", hoppers_only(scores, gait))] if by_gait else [])
     equivalence = []
     if equivalence_margin is not None:
@@ -858,6 +881,6 @@ def analyse_study(
         equivalence=equivalence,
         comparisons_hoppers=planned_comparisons(readings[-1][1], pairs, metrics, primary=primary_scores)
         if by_gait
-        else [],
+        else None,
         runs_cost=cost,
     )

@@ -171,8 +171,7 @@ def _training_cost(a: StudyAnalysis) -> str:
         band = "" if c["ci_low"] != c["ci_low"] else f" [{c['ci_low']:.2f}, {c['ci_high']:.2f}]"
         blocks.append(
             f"{c['first']} / {c['second']}, the ratio of the runs' median s / 1k steps: "
-            f"{c['ratio']:.2f}{band} (percentile bootstrap over {c['n_first']} and {c['n_second']} runs; "
-            "the paper's is 0.56)."
+            f"{c['ratio']:.2f}{band} (percentile bootstrap over {c['n_first']} and {c['n_second']} runs)."
         )
     if stacked:
         # a stacked job's cost is shared by its S seeds, and S amortises unevenly (benchmarks/README.md)
@@ -330,12 +329,13 @@ def _comparisons(a: StudyAnalysis) -> str:
 
 
 def _comparisons_hoppers(a: StudyAnalysis) -> str:
-    if not a.comparisons_hoppers:
+    if a.comparisons_hoppers is None:  # not asked for
         return ""
     lead = (
         "The same planned pairs and family over the runs that hop at nominal dynamics only (gait: "
         "episodes of at least 500 steps at over 2 a step), so that a difference in robustness is not one "
-        "of gait. Fewer runs a side than the test can pass with (4 at p ≤ 0.05) make a row descriptive."
+        "of gait; a reading beside the primary one, with its own corrections. Fewer runs a side than the "
+        "test can pass with (4 at p ≤ 0.05) make a row descriptive."
     )
     return _comparison_table(
         a, a.comparisons_hoppers, "Planned comparisons, hopping runs only", lead, "hoppers"
@@ -394,18 +394,21 @@ def _comparison_table(
         interval = _interval(c)
         if _disagrees(c):
             interval += " †"
+        # at the strictest step of the row's family
+        strict = c.get("detectable_holm_primary", c["detectable_holm"])
         rows.append(
             [f"{c['first']} − {c['second']}", c["metric"], f"{c['n_first']} vs {c['n_second']}",
              f"{c['difference']:+.0f} {interval}", g, _number(c["p_permutation"], ".3f"),
              _number(c["p_holm"], ".3f"), _number(c["p_holm_all_scores"], ".3f"),
              *([_number(c["p_holm_primary"], ".3f")] if primary else []), verdict,
-             f"{_detectable(c['detectable'])} / {_detectable(c['detectable_holm'])}"]
+             f"{_detectable(c['detectable'])} / {_detectable(strict)}"]
         )  # fmt: skip
+    strictest = "Holm strictest, its family" if primary else "Holm strictest"
     header = ["", "score", "runs", "difference [bootstrap 95% CI]", "Hedges' g [95% CI]", "permutation p",
               "Holm p (per score)", "Holm p (all scores)",
               *(["Holm p (primary scores)", "verdict (Holm over the primary scores)"] if primary
                 else ["verdict (Holm per score)"]),
-              "detectable, 80% power (p ≤ 0.05 / Holm strictest)"]  # fmt: skip
+              f"detectable, 80% power (p ≤ 0.05 / {strictest})"]  # fmt: skip
     note = (
         f" Planned, without {runs} on both sides yet (in the family as p = 1): {missing}." if missing else ""
     )
@@ -424,7 +427,15 @@ def _comparison_table(
         "p ≤ 0.05 holds the chance of any false claim among one score's pairs at 5%, not among all "
         f"{scores} scores' claims together; the column after it corrects over every pair on every score "
         f"({len(a.pairs)} × {scores} tests), for a reader who counts a pair as different when any of its "
-        "scores is. The last column is "
+        "scores is. "
+        + (
+            f"The verdicts follow the family named primary in advance: the {len(a.pairs)} pairs on the "
+            f"{len({c['metric'] for c in comparisons if c['primary']})} primary scores together (Holm p "
+            "(primary scores)); the other scores are reported, not tested in it. "
+            if primary
+            else ""
+        )
+        + "The last column is "
         "the smallest difference these run counts would detect with 80% power, from the pair's pooled SD "
         "(two-sided t test); unreachable where the permutation test's smallest possible p at these run "
         f"counts is above the level.{dagger}{note}",
@@ -445,17 +456,24 @@ def _budget(a: StudyAnalysis) -> list[str]:
     sized = [c for c in a.comparisons if c.get("runs_needed")]
     if not sized:
         return []
+    primary = any("p_holm_primary" in c for c in sized)
+    if primary:  # the verdicts' family: the pairs on the primary scores together
+        sized = [c for c in sized if c["primary"]]
+        if not sized:
+            return []
+    key = "runs_holm_primary" if primary else "runs_holm"
+    family = len(a.pairs) * len({c["metric"] for c in sized}) if primary else len(a.pairs)
     targets = [t["difference"] for t in sized[0]["runs_needed"]]
     header = ["", "score", "pooled SD", *(f"runs a side for {t:g} (Holm)" for t in targets)]
     rows = [
         [f"{c['first']} − {c['second']}", c["metric"], f"{c['pooled_sd']:.0f}",
-         *(f"{t['runs']} ({t['runs_holm']})" for t in c["runs_needed"])]
+         *(f"{t['runs']} ({t[key]})" for t in c["runs_needed"])]
         for c in sized
     ]  # fmt: skip
     text = (
         "What a bigger budget buys: the runs a side each difference needs to be detected with 80% power at "
         "this study's pooled SD (two-sided t test at p ≤ 0.05; in brackets at Holm's strictest step, "
-        f"p ≤ 0.05 / {len(a.pairs)}), and never fewer than the permutation test needs to reach that level at "
+        f"p ≤ 0.05 / {family}), and never fewer than the permutation test needs to reach that level at "
         "all. Pairs with one run a side, or no spread, have no SD to size from and are left out."
     )
     return [text, _table(header, rows)]

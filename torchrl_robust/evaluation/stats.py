@@ -279,8 +279,9 @@ def ratio_of_medians(
     For a cost claim from the runs' own timings (EAR's s / 1k steps over AR(1:1)'s): the
     median keeps one slow session from moving the ratio, and the interval says how far the
     runs' spread lets it move. Runs of different machines mix machine speed into it; pair each
-    EAR job with an AR job on the same machine where the plan allows. One run on a side gives
-    the ratio and no interval (NaN).
+    EAR job with an AR job on the same machine where the plan allows. The values are resampled as
+    independent: the seeds of one seed-stacked job share its timing, so give one value per job
+    there. One run on a side gives the ratio and no interval (NaN).
 
     Examples:
         >>> out = ratio_of_medians([30.0, 31.0, 29.0, 30.5], [20.0, 21.0, 19.0, 20.5])

@@ -10,6 +10,9 @@
 set -euo pipefail
 STUDY="$(cd "$(dirname "$0")" && pwd)"   # the scripts find their folder: it moves to hopper-v4/ (DESIGN.md)
 cd "$STUDY/../../.."
+# relative to the checkout: the record's grid.json files and the report name their runs and judges by path,
+# so a clone elsewhere (or the folder's move) reads and resumes them
+STUDY="$(realpath --relative-to=. "$STUDY")"
 OUT="${OUT:-/tmp/hopper-v4-v3}"             # train.sh's runs (record-train reads them)
 RECORD="${RECORD:-$STUDY/record}"
 EVAL="${EVAL:-/tmp/hopper-v4-v3-eval}"      # outside the checkout; recorded into $RECORD by the record stage
@@ -25,7 +28,7 @@ if (( ${#only[@]} )); then
   [[ $stage == eval ]] || { echo "settings (${only[*]}) are for the eval stage only, not '$stage'" >&2; exit 2; }
   recorded=$(for d in "$RECORD"/train/*/; do if [[ -d $d ]]; then basename "$d"; fi; done)
   for s in "${only[@]}"; do
-    grep -qx -- "$s" <<< "$recorded" || {
+    grep -qxF -- "$s" <<< "$recorded" || {
       echo "setting '$s' has no recorded runs in $RECORD; recorded: $(echo $recorded)" >&2; exit 2; }
   done
 fi
@@ -37,15 +40,17 @@ ACTIONS="${ACTIONS:-}"   # the tests cut the list
 if [[ $stage == record-train ]]; then
   for group in train judges; do
     [[ -d $OUT/$group ]] || continue
-    python -m torchrl_robust.evaluation.record --train "$OUT/$group" --out "$RECORD/${group/train/.}"
+    case $group in train) out=$RECORD ;; judges) out=$RECORD/judges ;; esac   # <out>/train/<setting>/seed-<s>
+    python -m torchrl_robust.evaluation.record --train "$OUT/$group" --out "$out"
   done
   exit 0
 fi
 
 if [[ $stage == eval || $stage == all ]]; then
   # each family's judge by the rule fixed before any evaluation (torchrl_robust.evaluation.judges)
-  read -r DDPG_JUDGE TD3_JUDGE <<< "$(python -m torchrl_robust.evaluation.judges "$RECORD/judges/train")"
-  if [[ $DDPG_JUDGE == - ]]; then
+  judges=$(python -m torchrl_robust.evaluation.judges "$RECORD/judges/train")   # set -e: a crash stops here
+  read -r DDPG_JUDGE TD3_JUDGE <<< "$judges"
+  if [[ -z $TD3_JUDGE || $DDPG_JUDGE == - ]]; then
     echo "the judges are not both recorded yet: train.sh judge_ddpg 100 and judge_td3 100, then record-train" >&2
     exit 1
   fi
@@ -53,8 +58,12 @@ if [[ $stage == eval || $stage == all ]]; then
   for dir in "$RECORD"/train/*/; do
     [[ -d $dir ]] || continue
     setting=$(basename "$dir")
-    if (( ${#only[@]} )) && ! printf '%s\n' "${only[@]}" | grep -qx -- "$setting"; then continue; fi
-    case "$setting" in *td3*) judge=$TD3_JUDGE ;; *) judge=$DDPG_JUDGE ;; esac
+    if (( ${#only[@]} )) && [[ " ${only[*]} " != *" $setting "* ]]; then continue; fi
+    case "$setting" in
+      ddpg|ar_ddpg_10|ar_ddpg_1|ear_ddpg) judge=$DDPG_JUDGE ;;
+      td3|ar_td3_1|ear_td3) judge=$TD3_JUDGE ;;
+      *) echo "recorded setting '$setting' has no family judge: add it to the case list in $0" >&2; exit 2 ;;
+    esac
     for sweep in mass_friction action_perturbation; do  # resume from the record where $EVAL is new
       if [[ -f $RECORD/$sweep/$setting/grid.json && ! -f $EVAL/$sweep/$setting/grid.json ]]; then
         mkdir -p "$EVAL/$sweep/$setting" && cp "$RECORD/$sweep/$setting/grid.json" "$RECORD/$sweep/$setting/grid.csv" "$EVAL/$sweep/$setting/"

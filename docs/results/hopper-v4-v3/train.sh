@@ -24,7 +24,7 @@ setting="${1:?setting: one of the case names below}"
 seed="${2:?seed}"
 [[ $# -eq 2 && "$seed" =~ ^[0-9]+$ ]] || { echo "bad seed '${*:2}': give one integer, e.g. $0 $setting 3" >&2; exit 2; }
 COMMON=(env=Hopper-v4 alpha=0.1 train.total_frames=300000 train.eval_every=20000 train.eval_episodes=10
-        train.checkpoint_every=100000 logger=csv threads=1 "seed=$seed")
+        train.checkpoint_every=100000 logger=csv threads=1)   # and seed=<seed>: the only per-run override
 group=train
 case "$setting" in
   ddpg)       args=(algo=ddpg) ;;
@@ -43,7 +43,7 @@ job="$OUT/$group/$setting"
 # the setting's folder holds one single run per seed (seed-<s>/) and, like a seed-stacked job's folder, the
 # overrides its seeds share in .hydra/overrides.yaml: the record tool then files each seed's run under the
 # setting, refuses a run of other settings there, and checkpoint=<setting folder> evaluates its seeds
-shared=("${COMMON[@]/seed=$seed}" "${args[@]}" "${TRAIN_ARGS[@]}")
+shared=("${COMMON[@]}" "${args[@]}" "${TRAIN_ARGS[@]}")
 python - "$job" "${shared[@]}" <<'PY'
 import os, sys, yaml
 from pathlib import Path
@@ -58,4 +58,4 @@ os.replace(tmp, marker)  # two jobs of one setting write the same file
 PY
 dir="$job/seed-$seed"
 echo "[hopper-v4-v3] $setting seed $seed -> $dir"
-python run.py "${COMMON[@]}" "${args[@]}" "${TRAIN_ARGS[@]}" "hydra.run.dir=$dir"
+python run.py "${COMMON[@]}" "${args[@]}" "${TRAIN_ARGS[@]}" "seed=$seed" "hydra.run.dir=$dir"
