@@ -19,8 +19,9 @@ The network size is the first change (it was the last until the 23rd session): t
 defaults at the main job's own size, and at 256-256 the middle rungs cost about 0.7 of a 400-300 run
 (defaults_v2 took 120 min for 200k frames, the 256-256 last rung 87, side by side on the 2-core VM), so
 each fits a 2.5 h job there; the 23rd session's VM ran DDPG 1.8x slower (20-24 s / 1k learning frames
-against the benchmark's 11.3), where only the 256-256 rungs come near that. The last rung is the same run in either order: its JSON
-(``random_frames-seed0.json``) was recorded under the old order's name ``size_256``, and says so.
+against the benchmark's 11.3), where only the 256-256 rungs come near that. The last rung is the same
+run in either order: its JSON (``random_frames-seed0.json``) was recorded under the old order's name
+``size_256``, and says so.
 
 The evaluation is the trainer's own: 10 deterministic episodes every 10k frames on fixed env
 seeds, with the first critic's calibration (Q/MC) on the same episodes; a run hops when its
