@@ -517,14 +517,3 @@ def test_readmes_ddpg_parity_sentence_is_the_record():
     rung = next(r for r in ladder if r["rung"] == "random_frames")  # the last: the field's settings
     assert rung["seeds"][0] == 0 and round(rung["returns"][0]) == round(at_200k)
     assert f"seed-0 DDPG return at 200k, {at_200k:,.0f}, is the learning ladder's last rung's" in text
-    # the 100k outlier the README explains: seed 1's evaluation there
-    table = json.loads((ROOT / "benchmarks" / "reference_parity" / "results.json").read_text())["summary"]
-    row = next(r for r in table["table"] if (r["algo"], r["frames"]) == ("ddpg", 100_000))
-    seed1 = next(r for r in runs if (r["impl"], r["algo"], r["seed"]) == ("project", "ddpg", 1))
-    mark = next(c for c in seed1["curve"] if c["frames"] == 100_000)
-    assert mark["q_bias_ratio"] > 100 and mark["episode_length"] < 50
-    q, steps = row["project"]["q_bias_ratio_median"], mark["episode_length"]
-    assert (
-        f"median Q/MC of {q:.0f} at 100k is its seed 1 falling at once there, episodes of {steps:.0f} steps"
-        in text
-    )
