@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 EVALUATION = ROOT / "torchrl_robust" / "evaluation"
 # each module imports only modules of lower layers (the package docstring lists them)
 LAYERS = {
-    "sweep": 1, "stats": 1, "cost": 1,
+    "sweep": 1, "stats": 1, "cost": 1, "judges": 1,
     "grid": 2, "summary": 2, "record": 2,
     "job": 3, "plots": 3, "study": 3,
     "analysis": 4,

@@ -91,7 +91,7 @@ def test_second_edition_scripts_train_record_evaluate_and_report(tmp_path):
     ]
     results = json.loads((tmp_path / "report" / "results.json").read_text())
     assert len(results["run_checks"]) == 4  # the judge is no run of the study
-    judge = str(_choose_judges().choose(record / "judges" / "train")["ddpg"])  # as the rule chose it
+    judge = str(_choose_judges().choose(record / "judges" / "train")["DDPG"])  # as the rule chose it
     assert judge.endswith(("judge_ddpg/seed-100", "judge_td3/seed-100"))
     for checks in results["run_checks"].values():
         assert checks["judge"] == judge and checks["judge_attack_drop"] is not None
@@ -156,32 +156,32 @@ UNFINISHED = "unfinished"  # a judge run without a result.json
 @pytest.mark.parametrize(
     ("ddpg_ratio", "td3_ratio", "expected"),
     [
-        (9.0, 2.5, ("td3", "td3")),  # DESIGN's example: m = 2.2 against 0.92
-        (3.0, 2.5, ("ddpg", "td3")),  # neither is twice as well calibrated: each keeps its own
-        (1.2, 9.0, ("ddpg", "ddpg")),  # the other way round
-        (0.1, 1.5, ("td3", "td3")),  # underestimation counts as much as overestimation
-        (None, 2.5, ("td3", "td3")),  # an unknown ratio is the worst calibration
+        (9.0, 2.5, ("TD3", "TD3")),  # DESIGN's example: m = 2.2 against 0.92
+        (3.0, 2.5, ("DDPG", "TD3")),  # neither is twice as well calibrated: each keeps its own
+        (1.2, 9.0, ("DDPG", "DDPG")),  # the other way round
+        (0.1, 1.5, ("TD3", "TD3")),  # underestimation counts as much as overestimation
+        (None, 2.5, ("TD3", "TD3")),  # an unknown ratio is the worst calibration
         (9.0, UNFINISHED, (None, None)),  # the rule compares the two: no judge before both are known
         (UNFINISHED, 2.5, (None, None)),
     ],
 )
 def test_judge_choice_follows_the_rule_fixed_in_design(tmp_path, ddpg_ratio, td3_ratio, expected):
     choose_judges = _choose_judges()
-    for family, ratio in (("ddpg", ddpg_ratio), ("td3", td3_ratio)):
+    for family, ratio in (("DDPG", ddpg_ratio), ("TD3", td3_ratio)):
         run = tmp_path / choose_judges.JUDGES[family]
         run.mkdir(parents=True)
         if ratio != UNFINISHED:
             (run / "result.json").write_text(json.dumps({"final_q_bias_ratio": ratio}))
     chosen = choose_judges.choose(tmp_path)
     want = {
-        fam: judge and tmp_path / choose_judges.JUDGES[judge] for fam, judge in zip(("ddpg", "td3"), expected)
+        fam: judge and tmp_path / choose_judges.JUDGES[judge] for fam, judge in zip(("DDPG", "TD3"), expected)
     }
     assert chosen == want
     printed = subprocess.run(
         [sys.executable, ROOT / "docs/results/hopper-v4/choose_judges.py", tmp_path],
         capture_output=True, text=True, check=True,
     )  # fmt: skip
-    assert printed.stdout.split() == [str(want[f]) if want[f] else "-" for f in ("ddpg", "td3")]
+    assert printed.stdout.split() == [str(want[f]) if want[f] else "-" for f in ("DDPG", "TD3")]
     assert printed.stderr.count("judge ") == 2 and ("not finished" in printed.stderr) == (None in expected)
 
 
@@ -445,7 +445,7 @@ def test_second_edition_readme_prose_numbers_are_the_reports():
     judges = study / "record" / "judges" / "train"
     assert sorted(p.name for p in judges.iterdir() if p.is_dir()) == ["judge_ddpg", "judge_td3"]
     chosen = _choose_judges().choose(judges)
-    assert chosen["ddpg"] == chosen["td3"] == judges / "judge_td3" / "seed-100"
+    assert chosen["DDPG"] == chosen["TD3"] == judges / "judge_td3" / "seed-100"
     used = {c["judge"] for report in (results, author) for c in report["run_checks"].values()}
     assert used == {"docs/results/hopper-v4/record/judges/train/judge_td3/seed-100"}
     assert (

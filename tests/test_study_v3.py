@@ -72,7 +72,7 @@ def test_third_edition_scripts_train_record_evaluate_and_report(tmp_path):
     # the DDPG family's runs were attacked by the judge the rule chose for that family
     from torchrl_robust.evaluation.judges import choose
 
-    judge = choose(record / "judges" / "train")["ddpg"]
+    judge = choose(record / "judges" / "train")["DDPG"]
     assert {c["judge"] for c in results["run_checks"].values()} == {str(judge)}
     comparisons = results["comparisons"]
     assert {(c["first"], c["second"]) for c in comparisons} == {("EAR-DDPG", "AR-DDPG (1:1)")}

@@ -18,11 +18,11 @@ Examples:
     >>> import json, tempfile
     >>> from pathlib import Path
     >>> root = Path(tempfile.mkdtemp())
-    >>> for family, ratio in (("ddpg", 9.0), ("td3", 1.1)):  # DDPG's judge overestimates 9x
+    >>> for family, ratio in (("DDPG", 9.0), ("TD3", 1.1)):  # DDPG's judge overestimates 9x
     ...     (root / JUDGES[family]).mkdir(parents=True)
     ...     _ = (root / JUDGES[family] / "result.json").write_text(json.dumps({"final_q_bias_ratio": ratio}))
     >>> {family: str(run.relative_to(root)) for family, run in choose(root).items()}
-    {'ddpg': 'judge_td3/seed-100', 'td3': 'judge_td3/seed-100'}
+    {'DDPG': 'judge_td3/seed-100', 'TD3': 'judge_td3/seed-100'}
 """
 
 from __future__ import annotations
@@ -34,8 +34,9 @@ from pathlib import Path
 
 __all__ = ["JUDGES", "choose", "main", "miscalibration", "q_mc_ratio"]
 
-#: family -> its judge's run folder under the judges' training folder (seed 100 of its base algorithm)
-JUDGES = {"ddpg": "judge_ddpg/seed-100", "td3": "judge_td3/seed-100"}
+#: family (its base algorithm's display name) -> its judge's run folder under the judges' training folder
+#: (seed 100 of that algorithm); the first family's judge is printed first
+JUDGES = {"DDPG": "judge_ddpg/seed-100", "TD3": "judge_td3/seed-100"}
 
 
 def q_mc_ratio(run: Path) -> float | None:
@@ -60,7 +61,8 @@ def choose(judges_dir: Path) -> dict[str, Path | None]:
         return dict.fromkeys(JUDGES)
     m = {family: miscalibration(run) for family, run in runs.items()}
     chosen: dict[str, Path | None] = {}
-    for family, other in (("ddpg", "td3"), ("td3", "ddpg")):
+    first, second = JUDGES
+    for family, other in ((first, second), (second, first)):
         # the other family's judge only where it is more than twice as well calibrated
         chosen[family] = runs[other] if m[other] < m[family] / 2 else runs[family]
     return chosen
@@ -79,7 +81,7 @@ def main(argv: list[str]) -> int:
         else:
             print(f"judge {family}: not finished ({run} has no result.json)", file=sys.stderr)
     chosen = choose(judges_dir)
-    print(" ".join(str(chosen[f]) if chosen[f] is not None else "-" for f in ("ddpg", "td3")))
+    print(" ".join(str(chosen[f]) if chosen[f] is not None else "-" for f in JUDGES))
     return 0
 
 
