@@ -51,7 +51,16 @@ os.environ.setdefault("RL_WARNINGS", "False")
 
 import numpy as np
 import torch
-from reference_parity import ENV, SETTINGS, _ci, _machine, _project_curve, gait, require_complete
+from reference_parity import (
+    ENV,
+    SETTINGS,
+    _ci,
+    _machine,
+    _project_curve,
+    die_with_parent,
+    gait,
+    require_complete,
+)
 
 # (name, what this rung changes, the overrides it adds to the rung before it)
 RUNGS: list[tuple[str, str, list[str]]] = [
@@ -131,7 +140,7 @@ def cmd_train(args) -> None:
     Path(args.out).mkdir(parents=True, exist_ok=True)
     groups = [tuple(args.seeds)] if args.stack else [(s,) for s in args.seeds]
     jobs = [(r, g) for g in groups for r in args.rungs]
-    with ProcessPoolExecutor(args.jobs) as pool:
+    with ProcessPoolExecutor(args.jobs, initializer=die_with_parent) as pool:
         for f in [pool.submit(_job, r, g, args.frames, args.out) for r, g in jobs]:
             print(f.result(), flush=True)
 

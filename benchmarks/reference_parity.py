@@ -34,9 +34,11 @@ This is a benchmark, not a test: it trains for hours, prints numbers and writes 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import os
 import platform
+import signal
 import sys
 import tempfile
 import time
@@ -293,11 +295,25 @@ def _machine() -> dict:
     }
 
 
+def die_with_parent() -> None:
+    """A job pool's worker initializer: the worker gets SIGTERM when the pool's process dies.
+
+    Killing a ``train`` command (its PID, not its process group) otherwise leaves its running workers
+    training on, unseen, beside whatever runs next: a worker of ``ProcessPoolExecutor`` notices its
+    parent is gone only when its hours-long job returns. Linux only (``prctl``); elsewhere a no-op.
+    """
+    if sys.platform.startswith("linux"):
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+        if os.getppid() == 1:  # the parent died before prctl took effect
+            os.kill(os.getpid(), signal.SIGTERM)
+
+
 def cmd_train(args) -> None:
     Path(args.out).mkdir(parents=True, exist_ok=True)
     # interleaved, so two processes side by side run one project and one SB3 job
     jobs = [(i, a, s) for s in args.seeds for a in args.algo for i in args.impl]
-    with ProcessPoolExecutor(args.jobs) as pool:
+    with ProcessPoolExecutor(args.jobs, initializer=die_with_parent) as pool:
         futures = [pool.submit(_job, i, a, s, args.frames, args.out, args.workdir) for i, a, s in jobs]
         for f in futures:
             print(f.result(), flush=True)

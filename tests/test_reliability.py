@@ -7,6 +7,7 @@ import os
 import random
 import shutil
 import signal
+import subprocess
 import sys
 import time
 import warnings
@@ -280,3 +281,43 @@ def test_the_benchmarks_record_no_run_that_stopped_early(tmp_path):
     with pytest.raises(RuntimeError, match=r"stopped at 59600 frames \(interrupted\): no JSON written"):
         require_complete({"status": "interrupted", "frames": 59600}, tmp_path)
     require_complete({"status": "complete", "frames": 200000}, tmp_path)  # a finished run passes
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="prctl's parent-death signal is Linux's")
+def test_a_killed_benchmark_takes_its_pool_workers_with_it(tmp_path):
+    """Killing a benchmark's ``train`` by its PID must not leave its workers training on, unseen."""
+    pid_file = tmp_path / "worker.pid"
+    script = f"""
+import os, sys, time
+from concurrent.futures import ProcessPoolExecutor
+sys.path.insert(0, {str(ROOT / "benchmarks")!r})
+from reference_parity import die_with_parent
+
+def job(path):
+    open(path, "w").write(str(os.getpid()))
+    time.sleep(120)  # a job of hours, as far as this test is concerned
+
+if __name__ == "__main__":
+    with ProcessPoolExecutor(1, initializer=die_with_parent) as pool:
+        pool.submit(job, {str(pid_file)!r}).result()
+"""
+    (tmp_path / "bench.py").write_text(script)  # a file: the pool's spawned worker re-imports its __main__
+    parent = subprocess.Popen([sys.executable, str(tmp_path / "bench.py")])
+    deadline = time.monotonic() + 60
+    while not (pid_file.exists() and pid_file.read_text()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    worker = int(pid_file.read_text())
+    parent.kill()  # SIGKILL: the pool's own shutdown never runs
+    parent.wait()
+    deadline = time.monotonic() + 30
+    while _alive(worker) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(worker), f"worker {worker} outlived its killed parent"
+
+
+def _alive(pid: int) -> bool:
+    try:  # a zombie is gone for this purpose: it trains no more
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state != "Z"
