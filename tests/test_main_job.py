@@ -28,7 +28,7 @@ def _script(*args: str, tmp_path: Path, job: str, check: bool = True) -> subproc
         "JOB": job,
         "OUT": str(tmp_path / "out"),
         "RECORD_ROOT": str(tmp_path / "record"),
-        "TRAIN_OVERRIDES": " ".join(tiny_run(frames=400, random_frames=200)),
+        "TRAIN_OVERRIDES": " ".join(tiny_run(frames=400, random_frames=200, eval_every=200)),  # 2 marks
         "WANDB_MODE": "disabled",
         # the script calls `python`: this interpreter's, also where the venv is not activated
         "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
@@ -67,6 +67,13 @@ def test_a_job_trains_its_setting_and_records_it(tmp_path, job, setting, record,
     table = json.loads((tmp_path / "record" / result).read_text())
     assert [(r["variant"], r["seed"]) for r in table["runs"]] == [(setting, 3)]
     assert table["table"][setting]["runs"] == 1 and any(setting in line for line in table["markdown"])
+    # the per-seed table reads the gait at each evaluation mark the run's metrics.csv holds
+    rows = [line.split(",") for line in (run / "metrics.csv").read_text().splitlines()[1:]]
+    marks = sorted({int(step) for step, key, _ in rows if key == "eval/episode_length"})
+    (only,) = table["runs"]
+    assert len(marks) == 2 and len(only["gaits_by_mark"].replace(" ", "")) == len(marks)
+    assert set(only["gaits_by_mark"]) <= set("hsf ")
+    assert "gait at each evaluation mark" in table["markdown"][-3]
 
 
 def test_a_setting_outside_the_job_is_refused_by_name(tmp_path):

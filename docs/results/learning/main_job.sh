@@ -55,11 +55,12 @@ if [[ $stage == train ]]; then
   esac
   python run.py "${COMMON[@]}" "${args[@]}" "seed=$seed" "${TRAIN_ARGS[@]}" "hydra.run.dir=$OUT/$setting/seed-$seed"
 elif [[ $stage == report ]]; then
-  # the later jobs' records keep slim final checkpoints (what a robustness grid evaluates); the main job's
-  # record, made before, has the small files only and its runs are gone
-  ckpt=(); [[ $JOB != main ]] && ckpt=(--checkpoints)
+  # the later jobs' records keep slim final checkpoints (what a robustness grid evaluates; the main job's
+  # record, made before, has the small files only and its runs are gone); their per-seed tables read the gait
+  # at every evaluation mark (pilot_table.py --marks: the main job's README reads them in prose)
+  extra=(); [[ $JOB != main ]] && extra=(--checkpoints --marks)
   python docs/results/learning/pilot_table.py "$OUT" --record "$RECORD_ROOT/$RECORD" \
-    --out "$RECORD_ROOT/$RESULT" "${ckpt[@]}"
+    --out "$RECORD_ROOT/$RESULT" "${extra[@]}"
 else
   echo "unknown stage '$stage': train or report" >&2; exit 2
 fi

@@ -9,7 +9,10 @@ run's small files (config, result, metrics; no checkpoints) into ``--record``, a
 table. With ``--checkpoints`` the record is the studies' (:mod:`torchrl_robust.evaluation.record`): the
 small files, the run's overrides and a slim final checkpoint (actor, critics, adversary: what a robustness
 grid evaluates, ``checkpoint=<record>/<variant>``), so the runs can be evaluated again after their
-session. Across-seed intervals are 95% t intervals over the runs (scipy).
+session. With ``--marks`` the per-seed table reads the run's gait at every evaluation mark of its
+``metrics.csv`` (h hops, s stands, f falls; five marks a group), since one evaluation of the final
+checkpoint reads a gait the next marks may change. Across-seed intervals are 95% t intervals over the
+runs (scipy).
 """
 
 from __future__ import annotations
@@ -50,6 +53,27 @@ def _final_lengths(metrics: Path, step: int) -> float | None:
     return None
 
 
+def gaits_by_mark(metrics: Path) -> str:
+    """The run's gait at each evaluation mark, in order: ``h`` / ``s`` / ``f`` (the studies' rule).
+
+    Groups of five marks are separated by a space (at the main job's 20k cadence a group is 100k frames).
+    """
+    from torchrl_robust.evaluation.analysis import gait_of
+
+    lengths, returns = {}, {}
+    for line in metrics.read_text().splitlines()[1:]:
+        step, key, value = line.split(",")
+        if key == "eval/episode_length":
+            lengths[int(step)] = float(value)
+        elif key == "eval/return":
+            returns[int(step)] = float(value)
+    letters = [
+        gait_of({"episode_length": lengths[m], "return_per_step": returns[m] / max(lengths[m], 1.0)})[0]
+        for m in sorted(lengths.keys() & returns.keys())
+    ]
+    return " ".join("".join(letters[i : i + 5]) for i in range(0, len(letters), 5))
+
+
 def main() -> None:
     """Reads the pilot's runs, records their small files and prints the table."""
     parser = argparse.ArgumentParser(
@@ -59,6 +83,9 @@ def main() -> None:
     parser.add_argument("--record", default=None)
     parser.add_argument(
         "--checkpoints", action="store_true", help="record slim final checkpoints too (the studies' record)"
+    )
+    parser.add_argument(
+        "--marks", action="store_true", help="the per-seed table reads the gait at every evaluation mark"
     )
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
@@ -80,6 +107,8 @@ def main() -> None:
             "attack_drop": result["final_attack_drop"], "attack_drop_ci": result["final_attack_drop_ci"],
             "attack_search": result["attack_search"], "sec_per_1k_steps": result["sec_per_1k_steps"],
         })  # fmt: skip
+        if args.marks:
+            runs[-1]["gaits_by_mark"] = gaits_by_mark(run / "metrics.csv")
         if args.record and not args.checkpoints:
             dest = Path(args.record) / run.parent.name / run.name
             dest.mkdir(parents=True, exist_ok=True)
@@ -112,10 +141,11 @@ def main() -> None:
             f"| {v} | {len(rs)} | {_ci([r['return'] for r in rs])} | {table[v]['hopping']} of {len(rs)} | "
             f"{statistics.median(ratios):.2f}; {_ci(ratios)} | {_ci(drops)} | {positive} of {len(rs)} |"
         )
+    header = "| variant | seed | return | length | per step | q (mean) | realised | ratio | attack drop [CI] "
     lines += [
         "",
-        "| variant | seed | return | length | per step | q (mean) | realised | ratio | attack drop [CI] |",
-        "|---|---|---|---|---|---|---|---|---|",
+        header + ("| gait at each evaluation mark |" if args.marks else "|"),
+        "|---|---|---|---|---|---|---|---|---|" + ("---|" if args.marks else ""),
     ]
     for r in runs:
         ci = _bounds(r["attack_drop_ci"])
@@ -124,6 +154,7 @@ def main() -> None:
             f"{r['return_per_step']:.2f} | {r['q_mean']:.3g} | {r['mc_return']:.3g} | "
             f"{r['q_bias_ratio']:.2f} | "
             f"{r['attack_drop']:.0f} [{ci[0]:.0f}, {ci[1]:.0f}] |"
+            + (f" {r['gaits_by_mark']} |" if args.marks else "")
         )
     print("\n".join(lines))
     if args.out:
