@@ -10,12 +10,12 @@ from torchrl.modules import MLP, Actor, ValueOperator
 
 torch.set_num_threads(1)
 
-# The files that take longest, longest first (pytest --durations on 2 workers, summed per file):
-# `--dist loadfile` hands files to the workers in collection order, so starting these first keeps
-# one worker from being left alone with a long file at the end. The rest keep their order.
+# The files that take longest, longest first (pytest --durations, summed per file, in the default suite and
+# the slow set): `--dist loadfile` hands files to the workers in collection order, so starting these first
+# keeps one worker from being left alone with a long file at the end. The rest keep their order.
 LONGEST_FIRST = (
-    "test_study_v2.py", "test_train_cli.py", "test_report.py", "test_evaluation.py", "test_reliability.py",
-    "test_docs.py", "test_seed_stack.py",
+    "test_study_v2.py", "test_study_v3.py", "test_train_cli.py", "test_report.py", "test_evaluation.py",
+    "test_compile.py", "test_reliability.py", "test_docs.py", "test_main_job.py", "test_seed_stack.py",
 )  # fmt: skip
 
 

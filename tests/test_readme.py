@@ -20,6 +20,12 @@ def test_ci_runs_the_readme_test_command():
     assert install_and_test in ci.splitlines()
     assert "pytest" in install_and_test and "constraints.txt" in install_and_test
     assert "run.py algo=ear_ddpg env=Hopper-v4 alpha=0.1" in install_and_run
+    # the default suite leaves out the slow set, which CI runs right after it in the same environment
+    assert install_and_test.endswith('-m "not slow"')
+    text = (ROOT / "README.md").read_text()
+    slow_set = re.search(r"then the slow set.*?```bash\n(.*?)\n```", text, re.S).group(1)
+    lines = ci.splitlines()
+    assert "-m slow" in slow_set and lines[lines.index(install_and_test) + 1] == slow_set
 
 
 def test_constraints_pin_cpu_torch():

@@ -68,6 +68,7 @@ def _listing(root: Path) -> dict[str, int]:
     return {str(p.relative_to(root)): p.stat().st_mtime_ns for p in root.rglob("*") if p.is_file()}
 
 
+@pytest.mark.slow  # trains, evaluates and reports in subprocesses: ~4 min of one core with its fixture
 def test_reproduce_script_evaluates_finished_runs_once_and_reports(study, tmp_path):
     """docs/results/hopper-v4-v1/reproduce.sh's eval and report stages on the tiny sweep, run twice."""
     script = ROOT / STUDY / "reproduce.sh"

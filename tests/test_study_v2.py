@@ -282,6 +282,7 @@ def test_training_cost_names_its_two_tables_apart_when_one_machine_was_measured(
     assert "On one machine" not in alone
 
 
+@pytest.mark.slow  # the report's bootstraps and power searches over the whole record: ~3 min of one core
 def test_committed_second_edition_report_is_what_its_record_gives(tmp_path):
     """The committed results.{md,json} and summaries are `reproduce.sh report` of the record beside them."""
     study = ROOT / "docs" / "results" / "hopper-v4"
