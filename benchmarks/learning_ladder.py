@@ -51,13 +51,13 @@ os.environ.setdefault("RL_WARNINGS", "False")
 
 import numpy as np
 import torch
+from job_pool import die_with_parent
 from reference_parity import (
     ENV,
     SETTINGS,
     _ci,
     _machine,
     _project_curve,
-    die_with_parent,
     gait,
     require_complete,
 )

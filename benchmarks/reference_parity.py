@@ -34,11 +34,9 @@ This is a benchmark, not a test: it trains for hours, prints numbers and writes 
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import os
 import platform
-import signal
 import sys
 import tempfile
 import time
@@ -51,6 +49,7 @@ os.environ.setdefault("RL_WARNINGS", "False")
 import gymnasium as gym
 import numpy as np
 import torch
+from job_pool import die_with_parent
 from scipy import stats
 
 from torchrl_robust.evaluation.analysis import gait_of
@@ -293,20 +292,6 @@ def _machine() -> dict:
         "torch": torch.__version__,
         "python": platform.python_version(),
     }
-
-
-def die_with_parent() -> None:
-    """A job pool's worker initializer: the worker gets SIGTERM when the pool's process dies.
-
-    Killing a ``train`` command (its PID, not its process group) otherwise leaves its running workers
-    training on, unseen, beside whatever runs next: a worker of ``ProcessPoolExecutor`` notices its
-    parent is gone only when its hours-long job returns. Linux only (``prctl``); elsewhere a no-op.
-    """
-    if sys.platform.startswith("linux"):
-        pr_set_pdeathsig = 1
-        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
-        if os.getppid() == 1:  # the parent died before prctl took effect
-            os.kill(os.getpid(), signal.SIGTERM)
 
 
 def cmd_train(args) -> None:

@@ -291,7 +291,7 @@ def test_a_killed_benchmark_takes_its_pool_workers_with_it(tmp_path):
 import os, sys, time
 from concurrent.futures import ProcessPoolExecutor
 sys.path.insert(0, {str(ROOT / "benchmarks")!r})
-from reference_parity import die_with_parent
+from job_pool import die_with_parent  # the standard library only: the workers start in seconds
 
 def job(path):
     open(path, "w").write(str(os.getpid()))
@@ -303,8 +303,9 @@ if __name__ == "__main__":
 """
     (tmp_path / "bench.py").write_text(script)  # a file: the pool's spawned worker re-imports its __main__
     parent = subprocess.Popen([sys.executable, str(tmp_path / "bench.py")])
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 300  # generous: CI runs this beside other tests and training jobs
     while not (pid_file.exists() and pid_file.read_text()) and time.monotonic() < deadline:
+        assert parent.poll() is None, "the pool's parent exited before its worker started"
         time.sleep(0.1)
     worker = int(pid_file.read_text())
     parent.kill()  # SIGKILL: the pool's own shutdown never runs
