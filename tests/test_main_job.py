@@ -81,3 +81,17 @@ def test_a_setting_outside_the_job_is_refused_by_name(tmp_path):
     assert done.returncode == 2
     assert "unknown setting 'ear_ddpg' for JOB=noise: one of ear_ddpg_protagonist" in done.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "record, result", [("record", "pilot.json"), ("record2", "pilot2.json"), ("record_main", "main_job.json")]
+)
+def test_committed_learning_tables_are_what_their_records_give(tmp_path, record, result):
+    """Each committed table (the learning README quotes it line for line) is pilot_table.py of its record."""
+    learning = ROOT / "docs" / "results" / "learning"
+    out = tmp_path / result
+    subprocess.run(
+        [sys.executable, str(learning / "pilot_table.py"), str(learning / record), "--out", str(out)],
+        check=True, capture_output=True, timeout=300,
+    )  # fmt: skip
+    assert json.loads(out.read_text()) == json.loads((learning / result).read_text())

@@ -26,6 +26,7 @@ def test_ci_runs_the_readme_test_command():
     slow_set = re.search(r"then the slow set.*?```bash\n(.*?)\n```", text, re.S).group(1)
     lines = ci.splitlines()
     assert "-m slow" in slow_set and lines[lines.index(install_and_test) + 1] == slow_set
+    assert slow_set in (ROOT / "docs" / "getting-started.md").read_text()  # the site names it too
 
 
 def test_constraints_pin_cpu_torch():

@@ -56,8 +56,8 @@ if [[ $stage == train ]]; then
   python run.py "${COMMON[@]}" "${args[@]}" "seed=$seed" "${TRAIN_ARGS[@]}" "hydra.run.dir=$OUT/$setting/seed-$seed"
 elif [[ $stage == report ]]; then
   # the later jobs' records keep slim final checkpoints (what a robustness grid evaluates; the main job's
-  # record, made before, has the small files only and its runs are gone); their per-seed tables read the gait
-  # at every evaluation mark (pilot_table.py --marks: the main job's README reads them in prose)
+  # record, made before, has the small files only and its runs are gone); their per-seed tables also read the
+  # gait at every evaluation mark (pilot_table.py --marks; the main job's README says its marks in prose)
   extra=(); [[ $JOB != main ]] && extra=(--checkpoints --marks)
   python docs/results/learning/pilot_table.py "$OUT" --record "$RECORD_ROOT/$RECORD" \
     --out "$RECORD_ROOT/$RESULT" "${extra[@]}"

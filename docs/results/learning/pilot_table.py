@@ -53,13 +53,18 @@ def _final_lengths(metrics: Path, step: int) -> float | None:
     return None
 
 
+def _gait(length: float, ret: float) -> str:
+    """``hops`` / ``stands`` / ``falls`` of one evaluation: the studies' rule (:func:`gait_of`)."""
+    from torchrl_robust.evaluation.analysis import gait_of
+
+    return gait_of({"episode_length": length, "return_per_step": ret / max(length, 1.0)})
+
+
 def gaits_by_mark(metrics: Path) -> str:
     """The run's gait at each evaluation mark, in order: ``h`` / ``s`` / ``f`` (the studies' rule).
 
     Groups of five marks are separated by a space (at the main job's 20k cadence a group is 100k frames).
     """
-    from torchrl_robust.evaluation.analysis import gait_of
-
     lengths, returns = {}, {}
     for line in metrics.read_text().splitlines()[1:]:
         step, key, value = line.split(",")
@@ -67,10 +72,7 @@ def gaits_by_mark(metrics: Path) -> str:
             lengths[int(step)] = float(value)
         elif key == "eval/return":
             returns[int(step)] = float(value)
-    letters = [
-        gait_of({"episode_length": lengths[m], "return_per_step": returns[m] / max(lengths[m], 1.0)})[0]
-        for m in sorted(lengths.keys() & returns.keys())
-    ]
+    letters = [_gait(lengths[m], returns[m])[0] for m in sorted(lengths.keys() & returns.keys())]
     return " ".join("".join(letters[i : i + 5]) for i in range(0, len(letters), 5))
 
 
@@ -101,7 +103,7 @@ def main() -> None:
         runs.append({
             "variant": run.parent.name, "seed": result["seed"], "algo": result["algo"], "return": ret,
             "episode_length": length, "return_per_step": ret / length if length else None,
-            "hops": bool(length and length > 500 and ret / length > 2),
+            "hops": bool(length) and _gait(length, ret) == "hops",
             "q_bias_ratio": result["final_q_bias_ratio"], "q_bias": result["final_q_bias"],
             "q_mean": result["final_q_mean"], "mc_return": result["final_mc_return"],
             "attack_drop": result["final_attack_drop"], "attack_drop_ci": result["final_attack_drop_ci"],
