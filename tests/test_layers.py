@@ -18,7 +18,7 @@ LAYERS = [
     ("trainers",),
     ("algorithms",),
     ("config", "objectives", "envs"),
-    ("modules", "_specs", "_checks", "_lazy"),
+    ("modules", "_specs", "_checks", "_lazy", "_files"),
 ]
 
 

@@ -158,6 +158,51 @@ def test_kill_anywhere_soak_ends_complete_with_exact_metric_rows(tmp_path):
     assert set(rows) == set(_rows(reference))  # the same rows as a run never killed
 
 
+def _grow_past_the_file_size_limit(write, path: str) -> None:
+    # the kernel's own kill mid-write: the first write that grows a file past 64 bytes gets SIGXFSZ, whose
+    # default action ends the process, as a SIGKILL between two write calls would
+    import resource
+
+    signal.signal(signal.SIGXFSZ, signal.SIG_DFL)  # Python ignores it at start-up (writes fail instead)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (64, 64))
+    write({"algo": {"name": "ear_ddpg", "update_ratio": 1}, "padding": "x" * 4096}, path)
+
+
+@pytest.mark.parametrize("writer", ["save_yaml_atomic", "OmegaConf.save"])
+def test_a_config_yaml_killed_mid_write_keeps_the_previous_one_whole(tmp_path, writer):
+    """The kill soak's find (2026-12-21): a SIGKILL inside ``config.yaml``'s write left a torn file, and
+    the resume that read it failed on a missing ``algo.name``. The run folder's config is written aside and
+    renamed; OmegaConf's own save, which writes in place, is the control that shows the probe can fail.
+    """
+    from omegaconf import OmegaConf
+
+    from torchrl_robust._files import save_yaml_atomic
+
+    path = tmp_path / "config.yaml"
+    OmegaConf.save({"algo": {"name": "ddpg"}}, path)
+    write = save_yaml_atomic if writer == "save_yaml_atomic" else OmegaConf.save
+    child = mp.get_context("fork").Process(target=_grow_past_the_file_size_limit, args=(write, str(path)))
+    child.start()
+    child.join(60)
+    assert child.exitcode == -signal.SIGXFSZ  # killed inside the write, not finished
+    if writer == "save_yaml_atomic":
+        assert OmegaConf.load(path) == {"algo": {"name": "ddpg"}}
+    else:
+        assert OmegaConf.load(path) != {"algo": {"name": "ddpg"}}  # torn: the in-place write is unsafe
+
+
+def test_a_config_yaml_torn_before_atomic_writes_names_the_file_and_the_fix(tmp_path):
+    cfg = compose_config(_tiny_hopper(frames=400, checkpoint_every=200))
+    train(cfg, tmp_path)
+    (tmp_path / "result.json").unlink()  # a run killed after its last checkpoint, to be resumed
+    config = tmp_path / "config.yaml"
+    config.write_text(config.read_text()[:40])  # what an in-place write killed half-way left
+    with pytest.raises(ValueError, match=r"config\.yaml cannot be read .*delete it and rerun"):
+        train(cfg, tmp_path)
+    config.unlink()  # the fix the message names
+    assert train(cfg, tmp_path)["status"] == "complete"
+
+
 def test_a_metrics_file_cut_by_a_kill_resumes_and_is_never_misread(tmp_path):
     """The soak's finding: a kill between creating metrics.csv and writing its header left it empty.
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import time
 import warnings
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 
 from omegaconf import OmegaConf
 
+from torchrl_robust._files import write_text_atomic
 from torchrl_robust.config import Config, validate_config
 from torchrl_robust.evaluation.sweep import (
     GRID_FILE,
@@ -158,9 +158,7 @@ def _read_progress(out_dir: Path) -> dict[str, Any] | None:
 
 
 def _write_atomic(path: Path, payload: dict[str, Any]) -> None:
-    tmp = path.with_name(f"{path.name}.tmp")
-    tmp.write_text(json.dumps(payload, indent=1, default=float))
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(payload, indent=1, default=float))
 
 
 def _failed(run_dir: Path, err: Exception, seconds: float) -> dict[str, Any]:

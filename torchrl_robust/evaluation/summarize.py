@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
 
+from torchrl_robust._files import write_text_atomic
 from torchrl_robust.evaluation.summary import write_summary
 from torchrl_robust.evaluation.sweep import JOB_STATUS_FILE
 
@@ -73,9 +73,7 @@ class SummaryCallback(Callback):
         text = json.dumps(status)
         path = job_dir / JOB_STATUS_FILE
         if not path.exists() or path.read_text() != text:  # unchanged: the summary need not be rebuilt
-            tmp = job_dir / f"{JOB_STATUS_FILE}.tmp"
-            tmp.write_text(text)
-            os.replace(tmp, path)
+            write_text_atomic(path, text)
         summarize_sweep(Path(config.hydra.sweep.dir), plots=False)
 
     def on_multirun_end(self, config, **kwargs) -> None:

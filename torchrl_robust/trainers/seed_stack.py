@@ -40,11 +40,11 @@ from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictParams
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_robust._files import save_yaml_atomic
 from torchrl_robust.algorithms import make_algorithm
 from torchrl_robust.config import (
     Config,
@@ -694,11 +694,11 @@ def _train_seeds(cfg: Config, job_dir: Path, seed_dirs: list[Path]) -> list[dict
     for seed, d in zip(cfg.seeds, seed_dirs, strict=True):
         if CheckpointManager(d / "checkpoints").latest_path is not None:
             check_same_config(d / "config.yaml", config_to_dict(seed_config(cfg, seed)))
-    OmegaConf.save(current, saved_path)
+    save_yaml_atomic(current, saved_path)
     started, started_at = time.perf_counter(), time.time()
     trainer = SeedStackTrainer(cfg, job_dir)
     for seed_cfg, d in zip(trainer.seed_cfgs, seed_dirs, strict=True):
-        OmegaConf.save(config_to_dict(seed_cfg), d / "config.yaml")
+        save_yaml_atomic(config_to_dict(seed_cfg), d / "config.yaml")
     resumed = trainer.load_seed_checkpoints() if cfg.resume else None
     announce_start(cfg, job_dir, trainer.algorithm.label, resumed)
     resume_step = 0 if resumed is None else resumed["frame"]

@@ -19,6 +19,7 @@ from tensordict import TensorDictBase
 from torchrl import timeit
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_robust._files import save_yaml_atomic, write_text_atomic
 from torchrl_robust.algorithms import make_algorithm
 from torchrl_robust.config import (
     Config,
@@ -216,8 +217,16 @@ def check_same_config(saved_path: Path, current: dict[str, Any]) -> None:
     """
     if not saved_path.exists():
         return
-    # through the schema, so that a config saved before a schema change compares by meaning
-    diffs = config_differences(config_to_dict(to_config(OmegaConf.load(saved_path))), current)
+    try:
+        # through the schema, so that a config saved before a schema change compares by meaning
+        saved = config_to_dict(to_config(OmegaConf.load(saved_path)))
+    except Exception as err:
+        raise ValueError(
+            f"{saved_path} cannot be read ({type(err).__name__}: {str(err).splitlines()[0]}): a kill tore it "
+            "while it was written in place (torchrl_robust before 2026-12-22). If the command line is the "
+            "run's own, delete it and rerun: the resume rewrites it; otherwise pick another hydra.run.dir."
+        ) from err
+    diffs = config_differences(saved, current)
     if diffs:
         raise ValueError(
             f"{saved_path.parent} holds a checkpoint of a run with another config ({'; '.join(diffs)}): "
@@ -243,13 +252,8 @@ def _strict_json(value: Any) -> Any:
 
 
 def _write_json(path: Path, payload: dict[str, Any]) -> None:
-    tmp = path.with_suffix(".json.tmp")
     text = json.dumps(_strict_json(json.loads(json.dumps(payload, default=float))), indent=2, allow_nan=False)
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())  # a power cut leaves the previous file or this one, never an empty one
-    os.replace(tmp, path)
+    write_text_atomic(path, text)
 
 
 def _interrupted_during_final_evaluation(stop: _StopFlag, status: str) -> str:
@@ -634,7 +638,7 @@ def _train(cfg: DictConfig | Config, run_dir: str | os.PathLike) -> dict[str, An
     saved_path = run_dir / "config.yaml"
     if cfg.resume and checkpoints.latest_path is not None:
         check_same_config(saved_path, current)
-    OmegaConf.save(current, saved_path)
+    save_yaml_atomic(current, saved_path)  # a kill mid-write must not tear what the resume compares
     started, started_at = time.perf_counter(), time.time()
     trainer = Trainer(cfg, run_dir)
     resumed = None
