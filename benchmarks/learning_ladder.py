@@ -125,6 +125,8 @@ def _job(rung: str, seeds: tuple[int, ...], frames: int, out: str) -> str:
             "rung": rung, "seed": s, "seeds_in_job": list(seeds), "frames": frames, "env": ENV,
             "overrides": overrides, "started_at": started, "finished_at": time.time(), "wall_s": wall,
             "update_s": results[s]["update_time_s"], "machine": _machine(),
+            # a resumed job's wall_s is its last attempt's only; the frame it resumed from says so
+            "resumed_from": (results[s]["resumed"] or {}).get("frame"),
             "curve": _project_curve(run_dirs[s] / "metrics.csv"),
         }  # fmt: skip
         tmp = paths[s].with_suffix(".tmp")
@@ -164,6 +166,7 @@ def summarise(runs: list[dict]) -> list[dict]:
             "gaits": [gait(c) for c in last], "hops": sum(gait(c) == "hops" for c in last),
             "q_bias_ratios": q, "q_bias_ratio_median": float(np.median(q)) if q else float("nan"),
             "wall_min": [r["wall_s"] / 60 for r in rs],
+            "resumed_from": [r.get("resumed_from") for r in rs],
             "last5_mean": [float(np.mean([c["return"] for c in t])) for t in tails],
             "last5_gaits": [[gait(c) for c in t] for t in tails],
             "q_bias_ratio_last5_median": [float(np.median([c["q_bias_ratio"] for c in t])) for t in tails],
@@ -198,7 +201,15 @@ def markdown(rows: list[dict], command: str) -> str:
             ),
         ]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
-    walls = "; ".join(f"{r['rung']} {', '.join(f'{w:.0f}' for w in r['wall_min'])}" for r in rows)
+
+    def _wall(minutes: float, resumed_from: int | None) -> str:
+        return f"{minutes:.0f}" if resumed_from is None else f"{minutes:.0f} (from {resumed_from // 1000}k)"
+
+    def _walls(row: dict) -> str:
+        resumed = row.get("resumed_from") or [None] * len(row["seeds"])  # reports made before it was kept
+        return ", ".join(map(_wall, row["wall_min"], resumed))
+
+    walls = "; ".join(f"{r['rung']} {_walls(r)}" for r in rows)
     missing = [name for name in RUNG_NAMES if name not in {r["rung"] for r in rows}]
     if missing:  # a neighbour's difference is one change only when every rung between is there
         lines += ["", f"Not trained yet: {', '.join(f'`{m}`' for m in missing)} (each row above keeps every "
@@ -206,7 +217,8 @@ def markdown(rows: list[dict], command: str) -> str:
     lines += [
         "",
         "Wall time per job, minutes (one torch thread, two jobs side by side on 2 cores; a seed-stacked "
-        f"job's time is shared by its seeds): {walls}.",
+        "job's time is shared by its seeds; 'from 50k': the last attempt only, of a job resumed from its "
+        f"checkpoint at 50k frames): {walls}.",
         "", "Command:", "", "```bash", command, "```", "",
     ]  # fmt: skip
     return "\n".join(lines)

@@ -330,3 +330,21 @@ def test_the_learning_ladder_goes_from_the_earlier_defaults_to_todays_one_change
         assert OmegaConf.to_container(_compose(*recorded)) == OmegaConf.to_container(_compose(*expected)), (
             path
         )
+
+
+def test_the_ladders_report_says_which_wall_times_are_a_resumed_jobs_last_attempt():
+    """A job resumed from a checkpoint times only its last attempt: the report says so, job by job."""
+    sys.path.insert(0, str(Path(CONF).parent / "benchmarks"))
+    try:
+        from learning_ladder import markdown, summarise
+    finally:
+        sys.path.pop(0)
+    curve = [{"frames": 10_000 * i, "return": 100.0 * i, "episode_length": 80.0, "q_bias_ratio": 2.0}
+             for i in range(1, 6)]  # fmt: skip
+    runs = [
+        {"rung": "size_256", "seed": 0, "curve": curve, "wall_s": 3000.0, "resumed_from": None},
+        {"rung": "size_256", "seed": 1, "curve": curve, "wall_s": 1800.0, "resumed_from": 54_200},
+        {"rung": "defaults_v2", "seed": 0, "curve": curve, "wall_s": 600.0},  # recorded before the key
+    ]
+    text = markdown(summarise(runs), "cmd")
+    assert "defaults_v2 10; size_256 50, 30 (from 54k)." in text
