@@ -141,7 +141,7 @@ def _job(rung: str, seeds: tuple[int, ...], frames: int, out: str) -> str:
 def cmd_train(args) -> None:
     Path(args.out).mkdir(parents=True, exist_ok=True)
     groups = [tuple(args.seeds)] if args.stack else [(s,) for s in args.seeds]
-    jobs = [(r, g) for g in groups for r in args.rungs]
+    jobs = [(r, g) for r in args.rungs for g in groups]  # a rung's seeds side by side, rung after rung
     with ProcessPoolExecutor(args.jobs, initializer=die_with_parent) as pool:
         for f in [pool.submit(_job, r, g, args.frames, args.out) for r, g in jobs]:
             print(f.result(), flush=True)
