@@ -84,14 +84,20 @@ def test_a_setting_outside_the_job_is_refused_by_name(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "record, result", [("record", "pilot.json"), ("record2", "pilot2.json"), ("record_main", "main_job.json")]
+    "record, result, flags",
+    [
+        ("record", "pilot.json", []),
+        ("record2", "pilot2.json", []),
+        ("record_main", "main_job.json", []),
+        ("record_noise", "noise_job.json", ["--marks"]),  # main_job.sh reports the later jobs with marks
+    ],
 )
-def test_committed_learning_tables_are_what_their_records_give(tmp_path, monkeypatch, record, result):
+def test_committed_learning_tables_are_what_their_records_give(tmp_path, monkeypatch, record, result, flags):
     """Each committed table (the learning README quotes it line for line) is pilot_table.py of its record."""
     learning = ROOT / "docs" / "results" / "learning"
     out = tmp_path / result
     monkeypatch.syspath_prepend(str(learning))
-    monkeypatch.setattr(sys, "argv", ["pilot_table.py", str(learning / record), "--out", str(out)])
+    monkeypatch.setattr(sys, "argv", ["pilot_table.py", str(learning / record), "--out", str(out), *flags])
     import pilot_table  # in-process: the script's own main, without a second interpreter's imports
 
     pilot_table.main()

@@ -211,6 +211,79 @@ def test_readmes_main_job_sentence_is_the_record():
         assert "waits on the third seed of each" in text
 
 
+def test_learning_readmes_noise_rung_paragraphs_are_the_records():
+    """The noise rung's table (noise_job.json's lines), its per-seed sentence beside the main job's
+    EAR-DDPG at the same seeds, and the hop counts over every mark, rebuilt from both records."""
+    import sys
+
+    learning = ROOT / "docs" / "results" / "learning"
+    sys.path.insert(0, str(learning))
+    try:
+        from pilot_table import gaits_by_mark
+    finally:
+        sys.path.pop(0)
+    page = (learning / "README.md").read_text()
+    data = json.loads((learning / "noise_job.json").read_text())
+    assert all(line in page for line in data["markdown"])
+    prose = " ".join(page.split())
+
+    def runs(setting_dir, seeds=None):
+        out = []
+        for run in sorted(setting_dir.glob("seed-*"), key=lambda p: int(p.name[5:])):
+            result = json.loads((run / "result.json").read_text())
+            if seeds is not None and result["seed"] not in seeds:
+                continue
+            assert result["status"] == "complete" and result["frames"] == 300_000
+            rows = [ln.split(",") for ln in (run / "metrics.csv").read_text().splitlines()[1:]]
+            length = next(float(v) for f, k, v in rows if int(f) == 300_000 and k == "eval/episode_length")
+            ret = result["final_eval_return"]
+            per_step = ret / length
+            gait = "hops" if length > 500 and per_step > 2 else ("stands" if length > 500 else "falls")
+            marks = gaits_by_mark(run / "metrics.csv")
+            assert len(marks.replace(" ", "")) == 15, run  # every 20k mark to 300k, none lost to the resume
+            out.append({
+                "seed": result["seed"], "gait": gait, "marks": marks, "q": result["final_q_bias_ratio"],
+                "text": f"seed {result['seed']}: {ret:,.0f} ({gait}: {length:.0f} steps at {per_step:.2f} a "
+                        f"step), Q/MC {result['final_q_bias_ratio']:.2f}, marks `{marks}`",
+            })  # fmt: skip
+        return out
+
+    noise = runs(learning / "record_noise" / "ear_ddpg_protagonist")
+    seeds = {r["seed"] for r in noise}
+    main = runs(learning / "record_main" / "ear_ddpg", seeds)
+    assert len(noise) == len(main) == 2
+    for placement, rs in (
+        ("with the noise on the protagonist's action, ", noise),
+        ("with it on the executed mix, ", main),
+    ):
+        hops = sum(r["gait"] == "hops" for r in rs)
+        assert f"{placement}{hops} of {len(rs)}" in prose, placement
+        assert "; ".join(r["text"] for r in rs) in prose, placement
+    marks_hop = [sum(r["marks"].count("h") for r in rs) for rs in (noise, main)]
+    on_actor, on_mix = marks_hop
+    assert (
+        f"{on_actor} of 30 evaluations hop with the noise on the protagonist's action and {on_mix} of 30"
+        in prose
+    )
+    qs = sorted(r["q"] for r in noise + main)
+    assert f"(Q/MC {qs[0]:.2f}–{qs[-1]:.2f})" in prose
+    # the main job's three seeds a side, over every mark; most hopping in the last five marks (100k)
+    counts = {}
+    for setting in ("ar_ddpg_1", "ear_ddpg"):
+        rs = runs(learning / "record_main" / setting)
+        counts[setting] = sum(r["marks"].count("h") for r in rs), 15 * len(rs)
+        late = sum(r["marks"].split()[-1].count("h") for r in rs)
+        assert late > counts[setting][0] / 2, setting
+    assert f"three seeds, {counts['ar_ddpg_1'][0]} of {counts['ar_ddpg_1'][1]} evaluations hop, and " in prose
+    assert f"{counts['ear_ddpg'][0]} of {counts['ear_ddpg'][1]} of the main job's EAR-DDPG do" in prose
+    late_noise = sum(r["marks"].split()[-1].count("h") for r in noise)
+    assert late_noise > marks_hop[0] / 2
+    front = " ".join((ROOT / "README.md").read_text().split())
+    ar, ear = counts["ar_ddpg_1"], counts["ear_ddpg"]
+    assert f"{ar[0]} of {ar[1]} evaluations hop in AR-DDPG(1:1) and {ear[0]} of {ear[1]} in EAR-DDPG" in front
+    assert f"hops at {on_actor} of 30 marks against {on_mix} of 30 for the main job's EAR-DDPG" in front
+
+
 def test_benchmarks_readmes_cost_table_and_its_prose_are_the_jsons():
     """benchmarks/README.md's table at today's defaults is results_hopper_cpu.json's, and its prose's
     ratios are the two JSONs' (today's defaults against results_hopper_cpu_defaults_v2.json)."""

@@ -1,0 +1,11 @@
+- env=Hopper-v4
+- alpha=0.1
+- train.total_frames=300000
+- train.eval_every=20000
+- train.eval_episodes=10
+- train.checkpoint_every=100000
+- logger=csv
+- threads=1
+- algo=ear_ddpg
+- exploration.target=protagonist
+- seed=0
