@@ -595,5 +595,11 @@ def test_readmes_ddpg_parity_sentence_is_the_record():
     at_200k = next(c["return"] for c in ours["curve"] if c["frames"] == 200_000)
     ladder = json.loads((ROOT / "benchmarks" / "learning_ladder" / "results.json").read_text())["rungs"]
     rung = next(r for r in ladder if r["rung"] == "random_frames")  # the last: the field's settings
+    # "diverged further in both seeds at the main job's 256-256 size ... no DDPG of the ladder hopped"
+    first, size = (next(r for r in ladder if r["rung"] == name) for name in ("defaults_v2", "size_256"))
+    assert len(size["seeds"]) == 2 and min(size["q_bias_ratios"]) > max(first["q_bias_ratios"])
+    assert min(size["q_bias_ratio_last5_median"]) > max(first["q_bias_ratio_last5_median"])
+    assert all(r["hops"] == 0 and r["frames"] == 200_000 for r in ladder)
+    assert "diverged further in both seeds at the main job's 256-256 size" in text
     assert rung["seeds"][0] == 0 and round(rung["returns"][0]) == round(at_200k)
     assert f"seed-0 DDPG return at 200k, {at_200k:,.0f}, is the learning ladder's last rung's" in text
