@@ -220,11 +220,12 @@ def check_same_config(saved_path: Path, current: dict[str, Any]) -> None:
     try:
         # through the schema, so that a config saved before a schema change compares by meaning
         saved = config_to_dict(to_config(OmegaConf.load(saved_path)))
-    except Exception as err:
+    except Exception as err:  # a YAML, OmegaConf or schema error: the file cannot say what the run was
         raise ValueError(
-            f"{saved_path} cannot be read ({type(err).__name__}: {str(err).splitlines()[0]}): a kill tore it "
-            "while it was written in place (torchrl_robust before 2026-12-22). If the command line is the "
-            "run's own, delete it and rerun: the resume rewrites it; otherwise pick another hydra.run.dir."
+            f"{saved_path} cannot be read ({type(err).__name__}: {str(err).splitlines()[0]}): torn by a kill "
+            "while written in place (torchrl_robust before 2026-12-22), or edited by hand. If the command "
+            "line is the run's own, delete it and rerun: the resume rewrites it; otherwise pick another "
+            "hydra.run.dir."
         ) from err
     diffs = config_differences(saved, current)
     if diffs:
